@@ -4,7 +4,7 @@ Typical use::
 
     import refine
     motion = refine.load("walk.c3d")             # any format, any common skeleton -> metres, +Z up
-    result = refine.run(motion)                  # contacts -> kinematics -> dynamics (those available)
+    result = refine.run(motion)                  # contacts -> kinematics -> dynamics
     refine.save(result, "out/")                  # result.npz, metrics.json, report.html
 """
 
@@ -12,12 +12,15 @@ __version__ = "0.1.0"
 
 from .config import LoadConfig, RunConfig, load_config
 from .contacts.stage import ContactsConfig, detect_contacts
+from .dynamics import DynamicFit, DynamicsConfig, fit_dynamics
 from .errors import InputError, RefineError, StageError
 from .io import load
+from .kinematics import KinematicFit, KinematicsConfig, fit_kinematics
 from .metrics import load_truth
 from .motion import Motion
 from .pipeline import Result, run
 from .save import save
 
-__all__ = ["ContactsConfig", "InputError", "LoadConfig", "Motion", "RefineError", "Result", "RunConfig", "StageError",
-           "__version__", "detect_contacts", "load", "load_config", "load_truth", "run", "save"]
+__all__ = ["ContactsConfig", "DynamicFit", "DynamicsConfig", "InputError", "KinematicFit", "KinematicsConfig",
+           "LoadConfig", "Motion", "RefineError", "Result", "RunConfig", "StageError", "__version__", "detect_contacts",
+           "fit_dynamics", "fit_kinematics", "load", "load_config", "load_truth", "run", "save"]

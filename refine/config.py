@@ -14,6 +14,9 @@ A config file mirrors the dataclasses::
     [kinematics]
     sigma_data_m = 0.03   # expected input noise, m
 
+    [dynamics]
+    com_sigma_m = 0.01    # COM tracking scale, m
+
     [thresholds]
     penetration_m = 0.02
 """
@@ -27,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .contacts.stage import ContactsConfig
+from .dynamics.config import DynamicsConfig
 from .errors import InputError
 from .kinematics.solve import KinematicsConfig
 from .metrics.plausibility import Thresholds
@@ -65,6 +69,7 @@ class RunConfig:
     load: LoadConfig = field(default_factory=LoadConfig)
     contacts: ContactsConfig = field(default_factory=ContactsConfig)
     kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self) -> None:
@@ -81,7 +86,7 @@ class RunConfig:
 
 
 SECTIONS: dict[str, type] = {"load": LoadConfig, "contacts": ContactsConfig, "kinematics": KinematicsConfig,
-                             "thresholds": Thresholds}
+                             "dynamics": DynamicsConfig, "thresholds": Thresholds}
 
 
 def _build(cls: type, data: dict[str, Any], where: str) -> Any:

@@ -19,6 +19,7 @@ from .body import BodyModel, body_and_com
 from .config import STAGE_ORDER, RunConfig
 from .contacts import ContactSchedule, rule_contacts
 from .contacts.stage import contacts_stage
+from .dynamics import dynamics_stage
 from .errors import InputError, StageError
 from .floor import Floor, estimate_floor
 from .kinematics import kinematics_stage
@@ -54,7 +55,7 @@ class StageReport:
 
 
 Stage = Callable[[StageOutput, RunConfig], StageOutput]
-STAGES: dict[str, Stage] = {"contacts": contacts_stage, "kinematics": kinematics_stage}
+STAGES: dict[str, Stage] = {"contacts": contacts_stage, "kinematics": kinematics_stage, "dynamics": dynamics_stage}
 
 
 @dataclass(eq=False)

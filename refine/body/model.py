@@ -346,6 +346,36 @@ class BodyModel:
         path.write_text(self.xml, encoding="utf-8")
         return path
 
+    def _velocities(self, q: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+        """qvel, qacc (T, nv) by central differences on the configuration manifold (see
+        :meth:`inverse_dynamics`)."""
+        if len(q) < 3:
+            raise InputError("velocities need at least 3 frames")
+        if not (np.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be positive, got {fps!r}")
+        v_half = np.empty((len(q) - 1, self.nv))
+        for t in range(len(q) - 1):
+            mujoco.mj_differentiatePos(self.mj_model, v_half[t], 1.0 / fps, q[t], q[t + 1])
+        qvel = np.concatenate([v_half[:1], 0.5 * (v_half[1:] + v_half[:-1]), v_half[-1:]])
+        qacc = np.diff(v_half, axis=0) * fps
+        return qvel, np.concatenate([qacc[:1], qacc, qacc[-1:]])
+
+    def angular_momentum(self, qpos: np.ndarray, fps: float) -> np.ndarray:
+        """(T, 3) whole-body angular momentum about the whole-body COM, world frame (kg m^2/s):
+        MuJoCo's ``subtree_angmom`` of the root, L = sum_i [R_i I_i R_i^T w_i + m_i (x_i - c) x v_i],
+        with qvel from :meth:`_velocities`."""
+        q = self._poses(qpos)
+        qvel, _ = self._velocities(q, fps)
+        m, d = self.mj_model, self._data
+        out = np.empty((len(q), 3))
+        for t in range(len(q)):
+            d.qpos[:], d.qvel[:] = q[t], qvel[t]
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)
+            mujoco.mj_subtreeVel(m, d)
+            out[t] = d.subtree_angmom[self._root]
+        return out
+
     # ----------------------------------------------------------------------------------------------
     def inverse_dynamics(self, qpos: np.ndarray, fps: float, contact_forces: np.ndarray | None = None,
                          contact_points: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -377,21 +407,12 @@ class BodyModel:
         """
         q = self._poses(qpos)
         T, m, d = len(q), self.mj_model, self._data
-        if T < 3:
-            raise InputError("inverse dynamics needs at least 3 frames")
-        if not (np.isfinite(fps) and fps > 0):
-            raise InputError(f"fps must be positive, got {fps!r}")
+        qvel, qacc = self._velocities(q, fps)
         forces = np.zeros((T, 4, 3)) if contact_forces is None else np.asarray(contact_forces, float)
         contact_points = None if contact_points is None else np.asarray(contact_points, float)
         for name, arr in (("contact_forces", forces), ("contact_points", contact_points)):
             if arr is not None and (np.shape(arr) != (T, 4, 3) or not np.all(np.isfinite(arr))):
                 raise InputError(f"{name} must be finite with shape {(T, 4, 3)}, got {np.shape(arr)}")
-        v_half = np.empty((T - 1, self.nv))
-        for t in range(T - 1):
-            mujoco.mj_differentiatePos(m, v_half[t], 1.0 / fps, q[t], q[t + 1])
-        qvel = np.concatenate([v_half[:1], 0.5 * (v_half[1:] + v_half[:-1]), v_half[-1:]])
-        qacc = np.diff(v_half, axis=0) * fps
-        qacc = np.concatenate([qacc[:1], qacc, qacc[-1:]])
 
         residual = np.empty((T, self.nv))
         root_torque = np.empty((T, 3))

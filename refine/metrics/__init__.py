@@ -31,7 +31,8 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
     out: dict[str, float | int | str] = {"contact_labels": contacts.source, "fps": motion.fps,
                                          "frames": motion.n_frames}
     out.update(foot_metrics(pts, motion.fps, floor, contacts.feet, th))
-    out.update(force_metrics(com, motion.fps, mass, contacts.flight, forces, contacts.labels, th.friction_mu))
+    out.update(force_metrics(com, motion.fps, mass, contacts.flight, forces, contacts.labels, th.friction_mu,
+                             floor.normal))
     if truth is None:
         return out
     if truth.joints.shape[0] != motion.n_frames:
@@ -50,14 +51,15 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
         bw, t_bw = mass * 9.81, t_mass * 9.81
         valid = truth.grf_valid if truth.grf_valid is not None else np.isfinite(truth.grf[..., 2])
         t_total = np.where(valid.all(axis=1), np.nansum(truth.grf[..., 2], axis=1), np.nan) / t_bw
-        implied = implied_force(com, motion.fps, mass)[:, 2] / bw
+        up = floor.normal / np.linalg.norm(floor.normal)
+        implied = implied_force(com, motion.fps, mass, up) @ up / bw
         implied[[0, -1]] = np.nan
         for key, val in series_agreement(implied, t_total, 1.0).items():
             out[f"vgrf_total_{key}"] = val
         if forces is not None and np.any(forces):
             for side, sl in (("left", slice(0, 2)), ("right", slice(2, 4))):
                 k = 0 if side == "left" else 1
-                ours = forces[:, sl, 2].sum(axis=1) / bw
+                ours = (forces[:, sl] @ up).sum(axis=1) / bw
                 theirs = np.where(valid[:, k], truth.grf[:, k, 2], np.nan) / t_bw
                 for key, val in series_agreement(ours, theirs, 1.0).items():
                     out[f"vgrf_{side}_{key}"] = val

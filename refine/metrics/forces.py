@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
+GRAVITY_MPS2 = 9.81
+Z_UP = np.array([0.0, 0.0, 1.0])
 
 
 def com_acceleration(com: np.ndarray, fps: float) -> np.ndarray:
@@ -15,21 +16,24 @@ def com_acceleration(com: np.ndarray, fps: float) -> np.ndarray:
     return acc
 
 
-def implied_force(com: np.ndarray, fps: float, mass: float) -> np.ndarray:
-    """Net external force the motion needs, F = m (c'' - g), (T, 3) N."""
-    return mass * (com_acceleration(com, fps) - GRAVITY)
+def implied_force(com: np.ndarray, fps: float, mass: float, up: np.ndarray = Z_UP) -> np.ndarray:
+    """Net external force the motion needs, F = m (c'' - g), (T, 3) N, with g = -9.81 m/s^2 ``up``
+    (the floor's normal: people stand on level floors, whatever the input's axes)."""
+    return mass * (com_acceleration(com, fps) + GRAVITY_MPS2 * np.asarray(up) / np.linalg.norm(up))
 
 
 def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
                   forces: np.ndarray | None = None, contacts: np.ndarray | None = None,
-                  mu: float = 0.7) -> dict[str, float]:
+                  mu: float = 0.7, up: np.ndarray = Z_UP) -> dict[str, float]:
     """Implied GRF mean/max over supported frames and ballistic share over flight frames, % body weight.
 
     With reported ``forces`` (T, 4, 3) (dynamics stage): residual |sum f - m (c'' - g)| mean/max,
-    friction-pyramid and unilateral violations (% of stance point-frames), force in swing (N).
+    friction-pyramid violations (tangential component larger than mu x normal component, normal
+    along ``up``) and unilateral ones (% of stance point-frames), force in swing (N).
     """
-    bw = mass * 9.81
-    F = implied_force(com, fps, mass)
+    bw = mass * GRAVITY_MPS2
+    up = np.asarray(up) / np.linalg.norm(up)
+    F = implied_force(com, fps, mass, up)
     mag = np.linalg.norm(F, axis=1)[1:-1]
     fl = flight[1:-1]
     out = {
@@ -43,7 +47,8 @@ def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
         res = np.linalg.norm(total - F, axis=1)[1:-1]
         out["residual_mean_pct_bw"] = float(100 * res.mean() / bw)
         out["residual_max_pct_bw"] = float(100 * res.max() / bw)
-        fn, ft = forces[..., 2], np.abs(forces[..., :2]).max(axis=-1)
+        fn = forces @ up
+        ft = np.linalg.norm(forces - fn[..., None] * up, axis=-1)
         stance = contacts if contacts is not None else np.ones(fn.shape, bool)
         tol = 1e-3 * bw
         if stance.any():

@@ -1,0 +1,52 @@
+"""DynamicsConfig: the weights and bounds of the centroidal trajectory optimization, with units.
+
+Every cost is a time integral (sum over frames x 1/fps) of a squared residual divided by its scale,
+so the trade-offs do not change with the frame rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class DynamicsConfig:
+    """Scales (the residual size that costs as much as one second of a unit residual) and limits.
+
+    com_sigma_m : COM tracking of the kinematic fit, m.
+    orientation_sigma_rad : the body's extra rotation beyond the kinematic motion, rad.
+    angmom_sigma : angular momentum tracking, kg m^2/s.
+    point_sigma_m : stance contact points tracking the kinematic foot points, m.
+    force_rate_sigma_bw_s : force smoothness, body weights per second (per contact point).
+    smooth_touchdown : the force-rate term also spans touch-down and lift-off (loads rise from 0):
+        the better prior for estimated motion, whose contact timing is uncertain by a frame or two;
+        off for exact data, where an impact may load a point within one frame.
+    jerk_sigma_mps3 : COM jerk, m/s^3.
+    force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
+    mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
+    max_force_bw : upper bound of each point's normal force, body weights.
+    timing_rounds : contact-timing refinement rounds (0 = off, the default: its evidence is still biased
+        by the smoothness priors, which lend load to any offered flight frame).
+    timing_demand_bw : an offered swing frame next to a stance joins it when its point then carries
+        more than this (body weights); a stance edge frame carrying less than ``timing_release_bw``
+        (and its inner neighbour too) leaves it (see :mod:`refine.dynamics.timing`).
+    contact_height_m : a point may only join a stance when the kinematic fit has it this close to the floor.
+    max_iterations, tolerance : IPOPT limits.
+    """
+
+    com_sigma_m: float = 0.01
+    orientation_sigma_rad: float = 0.05
+    angmom_sigma: float = 2.0
+    point_sigma_m: float = 0.02
+    force_rate_sigma_bw_s: float = 20.0
+    smooth_touchdown: bool = True
+    jerk_sigma_mps3: float = 200.0
+    force_sigma_bw: float = 2.0
+    mu: float = 0.7
+    max_force_bw: float = 8.0
+    timing_rounds: int = 0  # off: see refine.dynamics.timing for why
+    timing_demand_bw: float = 0.1
+    timing_release_bw: float = 0.005
+    contact_height_m: float = 0.04
+    max_iterations: int = 300
+    tolerance: float = 1e-6

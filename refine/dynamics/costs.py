@@ -1,0 +1,132 @@
+"""Costs of the trajectory optimization, one class each, mapped over frame windows like the
+constraints. Each is a time integral sum_t dt |r_t / sigma|^2 with sigma from :class:`DynamicsConfig`.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .part import Part
+from .reference import ANGMOM_K, COM_K, HELD, POINTS_K
+from .variables import Frame
+
+
+class Cost(Part):
+    """expr = |residual|^2 / (sigma^2 fps) per window."""
+
+    def residual(self, frames: list[Frame], params: list[ca.SX]) -> ca.SX:
+        raise NotImplementedError
+
+    @property
+    def sigma(self) -> float:
+        raise NotImplementedError
+
+    def expr(self, frames: list[Frame], params: list[ca.SX]) -> ca.SX:
+        return ca.sumsqr(self.residual(frames, params)) / (self.sigma**2 * self.ref.fps)
+
+
+class ComTracking(Cost):
+    """|c - c_k| / com_sigma_m."""
+
+    name = "com tracking"
+
+    @property
+    def sigma(self):
+        return self.config.com_sigma_m
+
+    def residual(self, frames, params):
+        return frames[0].c - params[0][COM_K]
+
+
+class OrientationTracking(Cost):
+    """|theta| / orientation_sigma_rad: the body turns little beyond the kinematic motion."""
+
+    name = "orientation tracking"
+
+    @property
+    def sigma(self):
+        return self.config.orientation_sigma_rad
+
+    def residual(self, frames, params):
+        return frames[0].theta
+
+
+class AngularMomentumTracking(Cost):
+    """|L - L_k| / angmom_sigma."""
+
+    name = "angular momentum tracking"
+
+    @property
+    def sigma(self):
+        return self.config.angmom_sigma
+
+    def residual(self, frames, params):
+        return frames[0].angmom - params[0][ANGMOM_K]
+
+
+class PointTracking(Cost):
+    """|p_i - p_k,i| / point_sigma_m, floor coordinates, stance and swing alike."""
+
+    name = "point tracking"
+
+    @property
+    def sigma(self):
+        return self.config.point_sigma_m
+
+    def residual(self, frames, params):
+        return frames[0].points - params[0][POINTS_K]
+
+
+class ForceRate(Cost):
+    """|f_i,t+1 - f_i,t| fps / force_rate_sigma_bw_s (body weights per second); across touch-down and
+    lift-off too unless ``smooth_touchdown`` is off (then a touch-down may load a point at once)."""
+
+    name, window = "force rate", 2
+
+    @property
+    def sigma(self):
+        return self.config.force_rate_sigma_bw_s
+
+    def residual(self, frames, params):
+        (a, b), held = frames, params[0][HELD]
+        return ca.vertcat(*[held[i] * (b.f(i) - a.f(i)) for i in range(4)]) * self.ref.fps
+
+
+class ComJerk(Cost):
+    """|c'''| / jerk_sigma_mps3, c''' the third difference x fps^3."""
+
+    name, window = "com jerk", 4
+
+    @property
+    def sigma(self):
+        return self.config.jerk_sigma_mps3
+
+    def residual(self, frames, params):
+        a, b, c, d = frames
+        return (d.c - 3 * c.c + 3 * b.c - a.c) * self.ref.fps**3
+
+
+class ForceRegularizer(Cost):
+    """Tangential forces and the one free combination of the pyramid weights, / force_sigma_bw.
+
+    |(f_t1, f_t2)| prefers the least friction among equal motions; beta_1 + beta_2 - beta_3 - beta_4
+    is the direction of beta that changes no force (E has rank 3), held at 0 for a well-posed
+    problem. Normal forces are not penalized, so support is not biased below body weight."""
+
+    name = "force regularizer"
+
+    @property
+    def sigma(self):
+        return self.config.force_sigma_bw
+
+    def residual(self, frames, params):
+        fr = frames[0]
+        rows = []
+        for i in range(4):
+            b = fr.beta(i)
+            rows += [fr.f(i)[:2], b[0] + b[1] - b[2] - b[3]]
+        return ca.vertcat(*rows)
+
+
+COSTS = (ComTracking, OrientationTracking, AngularMomentumTracking, PointTracking, ForceRate, ComJerk,
+         ForceRegularizer)

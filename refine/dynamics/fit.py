@@ -1,0 +1,85 @@
+"""fit_dynamics: kinematic fit -> centroidal trajectory optimization -> full body on it."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..contacts.schedule import ContactSchedule
+from ..errors import StageError
+from ..floor import Floor
+from ..kinematics import KinematicFit
+from ..kinematics.skeleton import Skeleton
+from ..motion import Motion
+from .config import DynamicsConfig
+from .problem import Problem
+from .recovery import recover_body
+from .reference import Reference
+from .timing import refine_timing
+
+if TYPE_CHECKING:
+    from ..config import RunConfig
+    from ..pipeline import StageOutput
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class DynamicFit:
+    """The final motion, its COM (exactly the optimized one), the contact forces that move it (T, 4, 3)
+    N world frame, the final contact schedule, the floor and the solver's report."""
+
+    motion: Motion
+    com: np.ndarray
+    forces: np.ndarray
+    contacts: ContactSchedule
+    floor: Floor
+    report: dict[str, Any]
+
+
+def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = None, mass: float = 70.0,
+                 sex: str = "male") -> DynamicFit:
+    """Solve the centroidal trajectory optimization (:mod:`refine.dynamics.problem`) on the kinematic
+    fit, refine the contact timing, and bring the full body onto the result.
+
+    Raises :class:`~refine.errors.StageError` when IPOPT does not reach a solution.
+    """
+    config = config or DynamicsConfig()
+    t0 = time.perf_counter()
+    fit = kinematic_fit
+    ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
+    problem = Problem(ref, config)
+    sol = problem.solve(fit.contacts.labels)
+    if not sol.success:
+        raise StageError(f"dynamics: IPOPT stopped with {sol.report['status']} after {sol.report['iterations']} "
+                         "iterations; the kinematic result is kept. Try a larger [dynamics] max_iterations, or "
+                         "check the contact labels (refine run --stages contacts)")
+    first = sol.report
+    sol, moves = refine_timing(problem, sol, config)
+    motion, gaps = recover_body(fit.motion, fit.skeleton, ref, sol)
+    report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
+              "costs": sol.report["costs"], "variables": first["variables"], "constraints": first["constraints"],
+              "build_seconds": problem.build_seconds, "solve_seconds": first["seconds"],
+              "timing_moves": moves, "timing_rounds": len({m["round"] for m in moves}),
+              "seconds": time.perf_counter() - t0, "theta_max_deg": float(np.degrees(np.abs(sol.theta).max())),
+              "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()), **gaps}
+    log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
+             report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
+    schedule = ContactSchedule(sol.contacts, fit.contacts.scores, fit.contacts.source + " (dynamics timing)")
+    return DynamicFit(motion, sol.com, sol.forces, schedule, fit.floor, report)
+
+
+def dynamics_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
+    """The pipeline stage: needs the kinematics stage's output (a constant-length skeleton)."""
+    if prev.name != "kinematics":
+        raise StageError("the dynamics stage needs the kinematics stage before it "
+                         "(--stages contacts,kinematics,dynamics)")
+    fit = KinematicFit(prev.motion, Skeleton.from_joints(prev.motion.joints), prev.floor, prev.contacts, prev.solver)
+    dyn = fit_dynamics(fit, config.dynamics, prev.body.mass, config.sex)
+    return dataclasses.replace(prev, name="dynamics", motion=dyn.motion, contacts=dyn.contacts, com=dyn.com,
+                               forces=dyn.forces, solver=dyn.report)

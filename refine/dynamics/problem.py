@@ -1,0 +1,127 @@
+"""The NLP: per-frame variables, constraints and costs assembled into one sparse problem, solved by
+IPOPT (MUMPS, exact Hessian) through CasADi.
+
+Each part is one small SX function of a window of frames, ``map``-ed over the sequence inside an
+MX graph: building costs O(1) in the length, and every row couples at most four neighbouring
+frames, so the KKT system is banded and one solve costs O(T). The structure does not depend on
+the contact schedule (it only sets bounds), so the timing loop re-solves the same compiled problem.
+Only the angular dynamics ((p - c) x f), heel-toe and reach rows are nonlinear.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .config import DynamicsConfig
+from .constraints import CONSTRAINTS
+from .costs import COSTS
+from .reference import N_PARAMS, POINTS_K, Reference
+from .variables import N_Z, Frame, bounds, edges, pack, unpack
+
+log = logging.getLogger(__name__)
+OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(eq=False)
+class Solution:
+    """One solve: trajectories (world frame, SI), per-term costs and the solver's report."""
+
+    com: np.ndarray  # (T, 3)
+    angmom: np.ndarray  # (T, 3)
+    theta: np.ndarray  # (T, 3)
+    forces: np.ndarray  # (T, 4, 3) N, world
+    forces_bw: np.ndarray  # (T, 4, 3) floor frame (t1, t2, n), body weights
+    points: np.ndarray  # (T, 4, 3) contact points, world
+    contacts: np.ndarray  # (T, 4) the schedule solved for
+    x: np.ndarray = field(repr=False)
+    lam_x: np.ndarray = field(repr=False)
+    lam_g: np.ndarray = field(repr=False)
+    report: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.report.get("status") in OK_STATUSES
+
+
+def _mapped(part, Z: ca.SX, Q: ca.SX, T: int) -> ca.SX:
+    """part.expr over all its windows: an SX function of one window, mapped; (rows, n_windows)."""
+    w = part.window
+    z = [ca.SX.sym(f"z{k}", N_Z) for k in range(w)]
+    q = [ca.SX.sym(f"q{k}", N_PARAMS) for k in range(w)]
+    E = ca.DM(edges(part.config.mu))
+    fn = ca.Function(type(part).__name__, z + q, [part.expr([Frame(s, E) for s in z], q)])
+    starts = part.starts(T)
+    if starts == list(range(starts[0], starts[-1] + 1)):  # contiguous: plain slices
+        a, n = starts[0], len(starts)
+        args = [Z[:, a + k: a + k + n] for k in range(w)] + [Q[:, a + k: a + k + n] for k in range(w)]
+    else:
+        idx = np.array(starts)
+        args = [Z[:, (idx + k).tolist()] for k in range(w)] + [Q[:, (idx + k).tolist()] for k in range(w)]
+    return fn.map(len(starts))(*args)
+
+
+class Problem:
+    """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule."""
+
+    def __init__(self, ref: Reference, config: DynamicsConfig, support: np.ndarray | None = None):
+        t0 = time.perf_counter()
+        T = ref.n_frames
+        self.ref, self.config, self.T = ref, config, T
+        self.support = np.zeros((T, 4)) if support is None else support
+        self.Z = ca.SX.sym("z", N_Z, T)
+        Q = ca.SX.sym("q", N_PARAMS, T)  # the reference and the schedule's weights: solve-time parameters
+        self.constraints = [make(ref, config) for make in CONSTRAINTS]
+        self.costs = [make(ref, config) for make in COSTS]
+        g = ca.vertcat(*[ca.vec(_mapped(c, self.Z, Q, T)) for c in self.constraints])
+        terms = ca.vertcat(*[ca.sum2(_mapped(c, self.Z, Q, T)) for c in self.costs])
+        x = ca.vec(self.Z)
+        self._terms = ca.Function("terms", [x, ca.vec(Q)], [terms])
+        opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
+                          "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
+                          "mu_strategy": "adaptive"},
+                "print_time": False}
+        self.solver = ca.nlpsol("dynamics", "ipopt", {"x": x, "p": ca.vec(Q), "f": ca.sum1(terms), "g": g}, opts)
+        self.build_seconds = time.perf_counter() - t0
+
+    def constraint_bounds(self, contacts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = zip(*(c.bounds(contacts) for c in self.constraints), strict=True)
+        return (np.concatenate([b.ravel(order="F") for b in lo]), np.concatenate([b.ravel(order="F") for b in hi]))
+
+    def initial_guess(self, contacts: np.ndarray) -> np.ndarray:
+        ref, T = self.ref, self.T
+        n_on = np.maximum(contacts.sum(axis=1, keepdims=True), 1)
+        pts = ref.params(contacts, self.config.smooth_touchdown)[POINTS_K].T.reshape(T, 4, 3)
+        return pack(ref.com, ref.angmom, np.zeros((T, 3)), contacts / n_on, pts)
+
+    def solve(self, contacts: np.ndarray, warm: Solution | None = None) -> Solution:
+        """Solve for the schedule ``contacts`` (T, 4); ``warm``: a previous solution to start from."""
+        ref, T = self.ref, self.T
+        t0 = time.perf_counter()
+        lbx, ubx = (b.ravel(order="F") for b in bounds(contacts, self.support, self.config))
+        lbg, ubg = self.constraint_bounds(contacts)
+        x0 = self.initial_guess(contacts) if warm is None else warm.x
+        kw = {} if warm is None else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
+        q = ref.params(contacts, self.config.smooth_touchdown).ravel(order="F")
+        sol = self.solver(x0=np.clip(x0, lbx, ubx), p=q, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kw)
+        stats = self.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        parts = unpack(x, T, self.config.mu)
+        frame = ref.frame
+        forces = ref.weight * np.einsum("ab,tib->tia", frame, parts["forces_bw"])
+        points = ref.floor.point + np.einsum("ab,tib->tia", frame, parts["points_floor"])
+        terms = np.asarray(self._terms(x, q)).ravel()
+        report = {"status": stats["return_status"], "iterations": int(stats["iter_count"]),
+                  "objective": float(sol["f"]), "seconds": time.perf_counter() - t0,
+                  "build_seconds": self.build_seconds, "variables": int(x.size), "constraints": int(lbg.size),
+                  "costs": {c.name: float(t) for c, t in zip(self.costs, terms, strict=True)}}
+        log.debug("dynamics NLP: %s in %d iterations, %.2f s", report["status"], report["iterations"],
+                  report["seconds"])
+        return Solution(parts["c"], parts["L"], parts["theta"], forces, parts["forces_bw"], points,
+                        contacts.copy(), x, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
+                        report)

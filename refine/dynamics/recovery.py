@@ -1,0 +1,53 @@
+"""Full-body recovery: the articulated body brought onto the optimized COM, orientation and feet.
+
+1. Target pose per frame: the kinematic pose turned by the optimized extra rotation theta_t about
+   its COM and carried onto the optimized COM, y_t = c*_t + R(theta_t) (x_k,t - c_k,t) (a rigid
+   motion of a constant-length skeleton, so still a valid pose); standing contact points are
+   replaced by the optimized ones p*.
+2. Inverse kinematics of the kinematic stage's skeleton to that target, with its planted-foot,
+   floor and smoothness terms (:func:`refine.kinematics.solve.levenberg_marquardt`).
+3. Each frame is translated by c*_t - COM(x_t): the body model's COM is then exactly c* (COM is
+   linear in a rigid translation), so the optimized forces are the ones that make this motion's
+   COM obey m c'' = sum f + m g. The foot gap that remains is reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..body import qpos_from_joints
+from ..kinematics.skeleton import IDX, Skeleton
+from ..kinematics.solve import FOOT, KinematicsConfig, Terms, levenberg_marquardt
+from ..motion import Motion
+from .problem import Solution
+from .reference import Reference
+
+IK_CONFIG = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, max_iterations=15, tolerance=1e-4)
+STANCE_POINT_WEIGHT = 3.0
+
+
+def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Solution
+                 ) -> tuple[Motion, dict[str, float | str | int]]:
+    """The final motion on the optimized trajectory, and its gaps (m) and IK report."""
+    x_k = motion.joints
+    turn = Rotation.from_rotvec(sol.theta).as_matrix()  # (T, 3, 3)
+    target = sol.com[:, None] + np.einsum("tab,tjb->tja", turn, x_k - ref.com[:, None])
+    w = np.ones(x_k.shape[:2])
+    on = sol.contacts
+    for i, j in enumerate(FOOT):
+        target[on[:, i], j] = sol.points[on[:, i], i]
+        w[on[:, i], j] = STANCE_POINT_WEIGHT
+    terms = Terms(target, w, False, motion.fps, on, ref.floor.normal, ref.floor.point, IK_CONFIG)
+    q, ik = levenberg_marquardt(skeleton, skeleton.initial_params(target), terms)
+    x, _ = skeleton.forward(q)
+    com = ref.body.com(qpos_from_joints(ref.body, x, motion.joint_names))
+    com_gap = np.linalg.norm(sol.com - com, axis=1)
+    x = x + (sol.com - com)[:, None]
+    foot = x[:, FOOT]
+    foot_gap = np.linalg.norm(foot - sol.points, axis=2)[on] if on.any() else np.zeros(1)
+    report = {"ik_status": ik["status"], "ik_iterations": ik["iterations"],
+              "com_gap_before_shift_mean_m": float(com_gap.mean()), "com_gap_before_shift_max_m": float(com_gap.max()),
+              "foot_gap_mean_m": float(foot_gap.mean()), "foot_gap_max_m": float(foot_gap.max()),
+              "pelvis_shift_max_m": float(np.linalg.norm(x[:, IDX["pelvis"]] - x_k[:, IDX["pelvis"]], axis=1).max())}
+    return motion.with_joints(x), report

@@ -1,0 +1,112 @@
+"""What the trajectory optimization tracks: centroidal quantities of the kinematic fit, per frame.
+
+From the body model posed on the kinematic joints (MuJoCo): the COM c_k, the composite inertia
+I_k about it (``mj_crb``) and the angular momentum L_k about it (``subtree_angmom``); from the
+joints: the four contact points and their hips; from the floor: an orthonormal frame
+[e1 e2 n] with n the floor's upward normal, which is also the direction opposite gravity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body import body_and_com, qpos_from_joints
+from ..body.model import BodyModel
+from ..contacts.schedule import ContactSchedule
+from ..floor import Floor
+from ..motion import Motion
+from ..skeletons import CONTACT_POINTS
+
+GRAVITY_MPS2 = 9.81
+N_PARAMS = 43
+COM_K, ANGMOM_K, INERTIA_INV, POINTS_K, HIPS_K = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 27), slice(27, 39)
+HELD = slice(39, 43)  # per point: force-rate weight from t to t+1 (see params)
+HIP_OF = ("l_hip", "l_hip", "r_hip", "r_hip")
+KNEE_OF = ("l_knee", "l_knee", "r_knee", "r_knee")
+ANKLE_OF = ("l_ankle", "l_ankle", "r_ankle", "r_ankle")
+
+
+def floor_frame(normal: np.ndarray) -> np.ndarray:
+    """3x3 rotation whose columns are two tangents e1, e2 and the normal n (e1 along the world x
+    direction projected on the floor, or y when x is nearly normal)."""
+    n = normal / np.linalg.norm(normal)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = ref - (ref @ n) * n
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(n, e1), n], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """Per-frame targets and constants of one trajectory optimization (SI units, world frame)."""
+
+    fps: float
+    mass: float
+    com: np.ndarray  # (T, 3)
+    inertia: np.ndarray  # (T, 3, 3) about the COM
+    angmom: np.ndarray  # (T, 3) about the COM
+    points: np.ndarray  # (T, 4, 3) kinematic contact points
+    hips: np.ndarray  # (T, 4, 3) the hip of each contact point's leg
+    contacts: np.ndarray  # (T, 4) bool
+    floor: Floor
+    reach: np.ndarray  # (4,) hip-to-point distance the leg cannot exceed, m
+    heel_toe: np.ndarray  # (2,) heel-toe distance per foot, m
+    body: BodyModel
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.com)
+
+    @property
+    def weight(self) -> float:
+        return self.mass * GRAVITY_MPS2
+
+    @property
+    def frame(self) -> np.ndarray:
+        return floor_frame(self.floor.normal)
+
+    @property
+    def gravity(self) -> np.ndarray:
+        return -GRAVITY_MPS2 * self.floor.normal / np.linalg.norm(self.floor.normal)
+
+    def to_floor(self, x: np.ndarray) -> np.ndarray:
+        """Floor-plane coordinates (..., 2) of points (..., 3)."""
+        return (np.asarray(x) - self.floor.point) @ self.frame[:, :2]
+
+    def from_floor(self, uv: np.ndarray) -> np.ndarray:
+        """Points (..., 3) on the floor from plane coordinates (..., 2)."""
+        return self.floor.point + np.asarray(uv) @ self.frame[:, :2].T
+
+    def params(self, contacts: np.ndarray, smooth_touchdown: bool = True) -> np.ndarray:
+        """Per-frame numbers the parts read, (N_PARAMS, T): c_k (3), L_k (3), I_k^-1 (9, row-major),
+        kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
+        and the force-rate weight of each point from t to t+1 (4): 1, or with ``smooth_touchdown``
+        off, 1 only while the schedule ``contacts`` (T, 4) keeps the point in stance."""
+        T = self.n_frames
+        held = np.zeros((T, 4))
+        held[:-1] = 1.0 if smooth_touchdown else contacts[1:] & contacts[:-1]
+        pts = (self.points - self.floor.point) @ self.frame
+        pts[..., 2] = np.maximum(pts[..., 2], 0.0)
+        hip = self.hips - self.com[:, None]
+        return np.concatenate([self.com, self.angmom, np.linalg.inv(self.inertia).reshape(T, 9),
+                               pts.reshape(T, 12), hip.reshape(T, 12), held], axis=1).T
+
+    @staticmethod
+    def from_motion(motion: Motion, contacts: ContactSchedule, floor: Floor, mass: float,
+                    sex: str = "male") -> Reference:
+        joints, names = motion.joints, motion.joint_names
+        body, com = body_and_com(joints, names, mass, sex)
+        qpos = qpos_from_joints(body, joints, names)
+        pts = motion.select(CONTACT_POINTS)
+        hips, knees, ankles = motion.select(HIP_OF), motion.select(KNEE_OF), motion.select(ANKLE_OF)
+
+        def med(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return np.median(np.linalg.norm(a - b, axis=-1), axis=0)
+
+        reach = med(hips, knees) + med(knees, ankles) + med(ankles, pts)  # the straight leg
+        heel_toe = med(pts[:, [0, 2]], pts[:, [1, 3]])
+        return Reference(motion.fps, float(mass), com, body.composite_inertia(qpos),
+                         body.angular_momentum(qpos, motion.fps), pts, hips, contacts.labels.copy(), floor,
+                         reach, heel_toe, body)

@@ -1,0 +1,88 @@
+"""Contact-timing refinement: move stance boundaries where the dynamics demand it, re-solve.
+
+Each round offers the dynamics every swing frame next to a stance (where the kinematic point is
+near the floor) and re-solves with them allowed to carry force; an offered frame joins the stance
+when its point then carries more than ``timing_demand_bw`` (the motion needs support there), and a
+stance edge frame whose point and inner neighbour carry less than ``timing_release_bw`` leaves it.
+A boundary moves by at most one frame from where the classifier put it (its timing is good to a
+frame or two; this is local repair, not a detector). The same compiled problem re-solves from the
+previous solution; the round's moves are kept only when that final re-solve succeeds.
+
+Status: off by default (``timing_rounds = 0``). The smoothness priors (force rate, COM jerk) make any
+offered flight frame carry some load, so true and spurious extensions look alike; on exact data
+the loop restores a late touch-down but also extends a correct take-off (tests/test_dynamics.py).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ..gaps import nan_runs
+from ..skeletons import CONTACT_POINTS
+from .config import DynamicsConfig
+from .problem import Problem, Solution
+
+log = logging.getLogger(__name__)
+MIN_STANCE_FRAMES = 2
+
+
+def _run_lengths(c: np.ndarray) -> np.ndarray:
+    """(T, 4) length of the stance run each stance frame belongs to (0 in swing)."""
+    out = np.zeros(c.shape, int)
+    for i in range(c.shape[1]):
+        for s, e in nan_runs(c[:, i]):
+            out[s:e, i] = e - s
+    return out
+
+
+def _edges(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(outside, inside) masks: swing frames next to a stance, and stance frames next to a swing."""
+    pad = np.pad(c, ((1, 1), (0, 0)))
+    return ~c & (pad[:-2] | pad[2:]), c & ~(pad[:-2] & pad[2:])
+
+
+def _releases(sol: Solution, config: DynamicsConfig) -> np.ndarray:
+    """Stance edge frames carrying (with their inner neighbour) less than ``timing_release_bw``."""
+    c, fn = sol.contacts, sol.forces_bw[..., 2]
+    _, inside = _edges(c)
+    light = fn < config.timing_release_bw
+    before, after = np.roll(light, 1, axis=0), np.roll(light, -1, axis=0)
+    first = inside & np.roll(~c, 1, axis=0)  # swing (or start) before
+    last = inside & np.roll(~c, -1, axis=0)
+    out = light & ((first & after) | (last & before))
+    return out & (_run_lengths(c) > MIN_STANCE_FRAMES)
+
+
+def refine_timing(problem: Problem, sol: Solution, config: DynamicsConfig) -> tuple[Solution, list[dict]]:
+    """Up to ``timing_rounds`` rounds of moves and warm re-solves; returns the last successful
+    solution and the moves made (frame, point, 'grow'/'release', round)."""
+    moves: list[dict] = []
+    c0 = sol.contacts
+    may_grow, may_release = _edges(c0)
+    ref = problem.ref
+    may_grow &= (ref.points - ref.floor.point) @ ref.floor.normal < config.contact_height_m
+    moved = np.zeros_like(c0)
+    for k in range(config.timing_rounds):
+        offer = may_grow & ~moved & ~sol.contacts
+        trial = problem.solve(sol.contacts | offer, warm=sol) if offer.any() else sol
+        if not trial.success:
+            break
+        grow = offer & (trial.forces_bw[..., 2] > config.timing_demand_bw)
+        release = _releases(sol, config) & may_release & ~moved
+        if not (grow.any() or release.any()):
+            break
+        new = problem.solve((sol.contacts | grow) & ~release, warm=trial)
+        if not new.success:
+            log.warning("timing round %d: re-solve failed (%s); keeping the previous schedule", k + 1,
+                        new.report["status"])
+            break
+        moved |= grow | release
+        for kind, mask in (("grow", grow), ("release", release)):
+            moves += [{"frame": int(t), "point": CONTACT_POINTS[i], "move": kind, "round": k + 1}
+                      for t, i in zip(*np.nonzero(mask), strict=True)]
+        log.info("timing round %d: %d frames joined a stance, %d left one; objective %.4g -> %.4g", k + 1,
+                 int(grow.sum()), int(release.sum()), sol.report["objective"], new.report["objective"])
+        sol = new
+    return sol, moves

@@ -1,0 +1,109 @@
+"""The decision variables: one column z_t per frame, the same layout for every contact schedule.
+
+z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3)]:
+
+- c: COM, world, m; L: angular momentum about the COM, world, kg m^2/s;
+- theta: the body's extra rotation beyond the kinematic motion (rotation vector, rad);
+- beta_i >= 0: weights of the four edges of point i's friction pyramid; its force in the floor
+  frame (t1, t2, n) is f_i = E beta_i, E = [[k, -k, 0, 0], [0, 0, k, -k], [1, 1, 1, 1]],
+  k = mu / sqrt 2 (inside the cone), in body weights: friction holds by bounds alone;
+- p_i: contact point i in the floor frame (u, v, height above the floor), m.
+
+The contact schedule enters through bounds only (:func:`bounds`): in stance a point's height is
+its support's (0 on the floor) and 0 <= beta <= max_force_bw / 4 (so f_n <= max_force_bw); in
+swing beta = 0 and the height >= 0. That a standing point stays still is a constraint whose
+bounds the schedule sets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .config import DynamicsConfig
+
+N_Z = 37
+C, L, THETA = slice(0, 3), slice(3, 6), slice(6, 9)
+B = [slice(9 + 4 * i, 13 + 4 * i) for i in range(4)]
+P = [slice(25 + 3 * i, 28 + 3 * i) for i in range(4)]
+
+
+def edges(mu: float) -> np.ndarray:
+    """E (3, 4): the friction pyramid's edge directions (t1, t2, n) with slope mu / sqrt 2."""
+    k = mu / np.sqrt(2)
+    return np.array([[k, -k, 0.0, 0.0], [0.0, 0.0, k, -k], [1.0, 1.0, 1.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Named views of one frame's column of symbols (or numbers)."""
+
+    z: ca.SX
+    E: ca.DM
+
+    @property
+    def c(self) -> ca.SX:
+        return self.z[C]
+
+    @property
+    def angmom(self) -> ca.SX:
+        return self.z[L]
+
+    @property
+    def theta(self) -> ca.SX:
+        return self.z[THETA]
+
+    @property
+    def forces(self) -> ca.SX:
+        """All four forces stacked (12,)."""
+        return ca.vertcat(*[self.f(i) for i in range(4)])
+
+    @property
+    def points(self) -> ca.SX:
+        """All four points stacked (12,)."""
+        return self.z[P[0].start:P[3].stop]
+
+    def beta(self, i: int) -> ca.SX:
+        """Pyramid edge weights of point i (4,)."""
+        return self.z[B[i]]
+
+    def f(self, i: int) -> ca.SX:
+        """Force on point i, floor frame, body weights."""
+        return self.E @ self.z[B[i]]
+
+    def p(self, i: int) -> ca.SX:
+        return self.z[P[i]]
+
+
+def bounds(contacts: np.ndarray, support: np.ndarray, config: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(lbx, ubx), each (N_Z, T), for a schedule ``contacts`` (T, 4) and support heights (T, 4), m."""
+    T = len(contacts)
+    lo, hi = np.full((N_Z, T), -np.inf), np.full((N_Z, T), np.inf)
+    for i in range(4):
+        on = contacts[:, i]
+        lo[B[i]] = 0.0
+        hi[B[i]] = np.where(on, config.max_force_bw / 4, 0.0)
+        h = P[i].start + 2
+        lo[h] = np.where(on, support[:, i], 0.0)
+        hi[h] = np.where(on, support[:, i], np.inf)
+    return lo, hi
+
+
+def unpack(x: np.ndarray, T: int, mu: float) -> dict[str, np.ndarray]:
+    """Arrays of a solution vector: c, L, theta (T, 3); forces_bw (floor frame), points_floor (T, 4, 3)."""
+    z = np.asarray(x).reshape(T, N_Z)
+    beta = np.stack([z[:, B[i]] for i in range(4)], axis=1)  # (T, 4, 4)
+    return {"c": z[:, C], "L": z[:, L], "theta": z[:, THETA], "forces_bw": beta @ edges(mu).T,
+            "points_floor": np.stack([z[:, P[i]] for i in range(4)], axis=1)}
+
+
+def pack(c: np.ndarray, angmom: np.ndarray, theta: np.ndarray, normal_bw: np.ndarray, points_floor: np.ndarray
+         ) -> np.ndarray:
+    """A solution vector (T * N_Z,) from trajectories, with normal forces (T, 4) spread evenly over
+    the pyramid edges (no tangential force)."""
+    T = len(c)
+    beta = np.repeat(normal_bw[..., None] / 4, 4, axis=2)
+    z = np.concatenate([c, angmom, theta, beta.reshape(T, 16), points_floor.reshape(T, 12)], axis=1)
+    return z.ravel()

@@ -1,0 +1,121 @@
+"""The dynamics stage: exact physics on synthetic motions, timing repair, validity on a real sample."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SAMPLES
+from synthetic import synthetic_walk
+
+import refine
+from refine.body import body_and_com
+from refine.contacts.schedule import ContactSchedule
+from refine.dynamics import DynamicsConfig
+from refine.dynamics.problem import Problem
+from refine.dynamics.reference import Reference
+from refine.dynamics.timing import refine_timing
+from refine.floor import Floor
+from refine.metrics.forces import com_acceleration
+
+FPS = 100.0
+MASS = 70.0
+G = 9.81
+
+
+def _pose() -> np.ndarray:
+    """One double-support pose (19, 3) of the synthetic walk, feet flat at heel and toe."""
+    motion, feet = synthetic_walk(fps=FPS)
+    t = int(np.flatnonzero(feet.all(axis=1))[0])
+    return motion, motion.joints[t]
+
+
+def _reference(path: np.ndarray, contacts: np.ndarray, ground: float = 0.0) -> Reference:
+    """The double-support pose carried rigidly along ``path`` (T, 3); the floor touches its lowest
+    foot point when the path is at height ``ground``."""
+    motion, pose = _pose()
+    joints = pose[None] + path[:, None]
+    m = motion.with_joints(joints, confidence=np.ones(joints.shape[:2]))
+    feet = [m.index(n) for n in ("l_heel", "l_toe", "r_heel", "r_toe")]
+    floor = Floor.horizontal(float(pose[feet, 2].min()) + ground)
+    return Reference.from_motion(m, ContactSchedule(contacts), floor, MASS)
+
+
+def test_ballistic_flight_has_zero_force_and_the_exact_parabola():
+    t = np.arange(60) / FPS
+    path = np.stack([1.2 * t, 0.1 * t, 0.3 + 2.0 * t - 0.5 * G * t**2], axis=1)
+    ref = _reference(path, np.zeros((60, 4), bool))
+    sol = Problem(ref, DynamicsConfig()).solve(ref.contacts)
+    assert sol.success
+    assert np.abs(sol.forces).max() == 0.0
+    np.testing.assert_allclose(sol.com, ref.com, atol=1e-5)  # the kinematic COM is the parabola
+    acc = com_acceleration(sol.com, FPS)
+    np.testing.assert_allclose(acc, np.tile([0.0, 0.0, -G], (60, 1)), atol=1e-3)
+
+
+def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_the_com():
+    ref = _reference(np.zeros((50, 3)), np.ones((50, 4), bool))
+    sol = Problem(ref, DynamicsConfig()).solve(ref.contacts)
+    assert sol.success
+    total = sol.forces.sum(axis=1)
+    np.testing.assert_allclose(total, np.tile([0.0, 0.0, MASS * G], (50, 1)), atol=1e-3 * MASS * G)
+    left, right = sol.forces[:, :2, 2].sum(axis=1), sol.forces[:, 2:, 2].sum(axis=1)
+    assert np.all(left > 0.2 * MASS * G) and np.all(right > 0.2 * MASS * G)  # both feet carry load
+    cop = (sol.forces[..., 2:3] * sol.points).sum(axis=1) / total[:, 2:3]
+    np.testing.assert_allclose(cop[:, :2], sol.com[:, :2], atol=0.01)
+
+
+def _hop(late: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
+    """A vertical hop: falling flight, 0.2 s of stance pushing with 2 body weights (c'' = +g) that
+    turns -v0 into +v0, rising flight. Touch-down and take-off fall on frames, which are labelled
+    stance (they carry half the push in the central difference). Returns the COM path, contacts with
+    the touch-down labelled ``late`` frames late, and the touch-down frame."""
+    t0, ts = 0.15, 0.2
+    v0 = G * ts / 2
+    t = np.arange(70) / FPS
+    fall, tau, rise = np.minimum(t - t0, 0.0), np.clip(t - t0, 0.0, ts), np.maximum(t - t0 - ts, 0.0)
+    z = (-v0 * fall - 0.5 * G * fall**2) + (-v0 * tau + 0.5 * G * tau**2) + (v0 * rise - 0.5 * G * rise**2)
+    stance = (t >= t0 - 1e-9) & (t <= t0 + ts + 1e-9)
+    touch = int(np.flatnonzero(stance)[0])
+    labels = np.repeat(stance[:, None], 4, axis=1)
+    labels[touch:touch + late] = False
+    return np.stack([np.zeros_like(z), np.zeros_like(z), z], axis=1), labels, touch
+
+
+# Exact, noise-free motion: priors that expect no noise (weak jerk, impacts may load at once).
+EXACT = DynamicsConfig(jerk_sigma_mps3=2000.0, smooth_touchdown=False, timing_rounds=3)
+
+
+@pytest.mark.xfail(strict=True, reason="the timing loop's evidence is biased by the smoothness priors: offered "
+                   "flight frames get load too (issue 5 closing note)")
+def test_the_timing_loop_restores_a_late_touch_down_and_leaves_correct_boundaries_alone():
+    path, labels, touch = _hop(late=1)
+    truth = _hop(late=0)[1]
+    problem = Problem(_reference(path, labels), EXACT)
+    fixed, _ = refine_timing(problem, problem.solve(labels), EXACT)
+    assert fixed.contacts[touch].all(), "the touch-down frame did not rejoin the stance"
+    np.testing.assert_array_equal(fixed.contacts, truth)
+
+
+@pytest.fixture(scope="module")
+def sample_result():
+    motion = refine.load(SAMPLES / "walk_noisy_world.npz")
+    truth = refine.load_truth(SAMPLES / "walk_truth.npz")
+    return refine.run(motion, truth=truth)
+
+
+def test_the_written_motion_obeys_the_dynamics_with_the_written_forces(sample_result):
+    res = sample_result
+    assert res.failed is None
+    final = res.final
+    assert final.name == "dynamics"
+    m = res.metrics["dynamics"]
+    assert m["residual_mean_pct_bw"] <= 1.0
+    assert m["friction_violation_pct"] == 0.0 and m["unilateral_violation_pct"] == 0.0
+    assert m["swing_force_max_n"] == 0.0
+    # the written COM is the body model's COM of the written joints, within 1 cm
+    _, com = body_and_com(final.motion.joints, final.motion.joint_names, res.mass)
+    assert np.abs(com - final.com).max() < 0.01
+    # and the forces match the plates better than chance: correlation per foot
+    assert m["vgrf_left_r"] > 0.8 and m["vgrf_right_r"] > 0.8
+    # accuracy is kept: W-MPJPE at most 1.05 x that of the kinematic fit
+    assert m["w_mpjpe_mm"] <= 1.05 * res.metrics["kinematics"]["w_mpjpe_mm"]
