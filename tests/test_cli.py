@@ -79,11 +79,12 @@ def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
         assert z["forces"].shape == (T, 4, 3) and z["com"].shape == (T, 3)
         stage = str(z["stage"])
         assert float(z["mass"]) == pytest.approx(72.6)  # from the truth file
+        weight = float(z["mass"]) * 9.81
+        assert abs(z["forces"][..., 2].sum(axis=1).mean() / weight - 1) < 0.1  # on average they carry the body
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["schema_version"] and doc["final_stage"] == stage == "kinematics"
-    assert all(doc["stages"][s]["status"] == "ok" for s in ("input", "contacts", "kinematics"))
+    assert doc["schema_version"] and doc["final_stage"] == stage == "dynamics"
+    assert all(doc["stages"][s]["status"] == "ok" for s in ("input", "contacts", "kinematics", "dynamics"))
     assert doc["stages"]["contacts"]["contact_labels"].startswith("learned model")
-    assert doc["stages"]["dynamics"]["status"] in ("ok", "skipped")
     assert doc["stages"]["input"]["metrics"]["w_mpjpe_mm"] > 10  # noisy input vs its truth
     html = (out / "report.html").read_text()
     assert "W-MPJPE" in html and "http" not in html
@@ -147,3 +148,16 @@ def test_console_entry_runs_as_a_subprocess():
     proc = subprocess.run([sys.executable, "-m", "refine", "run", "nope.npz", "-o", "x"], capture_output=True,
                           text=True, cwd=REPO)
     assert proc.returncode == 2 and "no such file" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_failed_dynamics_stage_exits_3_and_writes_the_kinematic_result_marked(tmp_path):
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[dynamics]\nmax_iterations = 1\n")  # IPOPT cannot finish in one iteration
+    out = tmp_path / "out"
+    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "--config", str(cfg), "-o", str(out), "-q"]) == 3
+    with np.load(out / "result.npz") as z:
+        assert str(z["stage"]) == "kinematics"
+        assert not np.any(z["forces"])
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["stages"]["dynamics"]["status"] == "failed"
+    assert "IPOPT" in doc["stages"]["dynamics"]["message"]
