@@ -91,7 +91,8 @@ def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "W-MPJPE" in captured.out  # the table goes to stdout, progress to stderr
     assert "loaded walk_noisy_world.npz" in captured.err
-    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(tmp_path / "q"), "--quiet"]) == 0
+    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(tmp_path / "q"), "--quiet",
+                 "--stages", "contacts,kinematics"]) == 0
     assert capsys.readouterr() == ("", "")
 
 
@@ -108,7 +109,8 @@ def test_metrics_command_prints_and_writes_json(tmp_path, capsys):
 
 def test_metrics_of_a_result_file_uses_its_contacts(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(out), "-q"]) == 0
+    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(out), "-q",
+                 "--stages", "contacts,kinematics"]) == 0
     assert main(["metrics", str(out / "result.npz"), "-o", str(tmp_path / "m.json")]) == 0
     doc = json.loads((tmp_path / "m.json").read_text())
     assert doc["metrics"]["contact_labels"].startswith("result.npz")
