@@ -11,8 +11,9 @@ import refine
 from refine.contacts import ContactSchedule
 from refine.contacts.labels import split_heel_toe
 from refine.gaps import nan_runs
-from refine.kinematics import fit_kinematics
-from refine.kinematics.skeleton import CHAIN, IDX
+from refine.kinematics import fit_kinematics, solve
+from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
+from refine.kinematics.solve import N_Q, Terms, _bandwidth, _evaluate, _isotropic_gram, _Linearization, _Weights
 from refine.metrics.accuracy import joint_errors
 
 FEET = np.array([n.endswith(("heel", "toe")) for n in IDX])
@@ -81,3 +82,37 @@ def test_noisy_sample_improves_on_every_foot_figure(tmp_path):
     assert after["float_pct"] <= 2.0 and after["skate_pct"] < 0.1 * before["skate_pct"]
     assert after["w_mpjpe_mm"] < before["w_mpjpe_mm"] and after["pa_mpjpe_mm"] < before["pa_mpjpe_mm"]
     assert after["implied_grf_max_pct_bw"] < 0.2 * before["implied_grf_max_pct_bw"]
+
+
+@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk"),
+                         [(8, False, True, 3), (6, True, True, 32), (7, False, False, 2)])
+def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, monkeypatch):
+    """The step built blockwise (tangent-radial split, J'J without J, banded Cholesky, assembled ``chunk`` frames
+    at a time) is the step of the dense LM system (J'J + mu diag(J'J) + 1e-9) dq = -J'r, with J by central
+    differences of every residual (the gauge too)."""
+    monkeypatch.setattr(solve, "CHUNK", chunk)
+    rng = np.random.default_rng(frames)
+    walk, feet = synthetic_walk(60.0, seconds=1.0)
+    y = _noisy(walk, 0.02).joints[20: 20 + frames]
+    skel = Skeleton.from_joints(y)
+    normal = np.array([0.05, -0.02, 1.0]) / np.linalg.norm([0.05, -0.02, 1.0])
+    contacts = split_heel_toe(walk, feet)[20: 20 + frames]
+    terms = Terms(y, rng.uniform(0.2, 1.0, y.shape[:2]), root_relative, 60.0, contacts,
+                  normal if floor else None, np.array([0.0, 0.0, 0.03]) if floor else None)
+    q = skel.initial_params(_noisy(walk, 0.03, seed=1).joints[20: 20 + frames])
+    q[:, 3:] *= rng.uniform(0.9, 1.1, q[:, 3:].shape)  # directions off unit length: the gauge is live
+    lever, wt = skel.lever(), _Weights.of(terms)
+
+    def residuals(flat):
+        return np.concatenate([v.ravel() for v in _evaluate(lever, flat.reshape(q.shape), terms, wt)[1]])
+
+    h = 1e-6
+    jac = np.stack([(residuals(q.ravel() + h * e) - residuals(q.ravel() - h * e)) / (2 * h)
+                    for e in np.eye(q.size)], axis=1)
+    x, r, _ = _evaluate(lever, q, terms, wt)
+    band = np.empty((frames * N_Q, _bandwidth(lever) + 1))
+    system = _Linearization(lever, _isotropic_gram(lever, wt), q, x, r, terms, wt, band, np.empty_like(band))
+    jtj = jac.T @ jac
+    for mu in (1e-3, 1.0):
+        dense = -np.linalg.solve(jtj + mu * np.diag(np.diag(jtj)) + 1e-9 * np.eye(q.size), jac.T @ residuals(q.ravel()))
+        assert np.abs(system.step(mu).ravel() - dense).max() < 1e-6 * np.abs(dense).max()

@@ -4,13 +4,14 @@ symmetric lengths, posed by a root position and one direction per bone.
 Joint positions follow the tree: x_child = x_parent + L_b * d_b / |d_b|, except the hips, which sit
 at pelvis +- (W/2) h/|h| on one shared hip axis h (the pelvis is the mid-hip point, as the canonical
 names define it). Each bone's direction is free, so lengths are constant and symmetric by
-construction; |d_b| is a gauge, held near 1 by a weak term.
+construction; |d_b| is a gauge, held near 1 by a weak term. Unrolled, the positions are linear in the
+root and the unit directions:
+x_tj = sum_k lever_jk u_tk with u_t = (root, h/|h|, d_1/|d_1|, ...) (see :meth:`Skeleton.lever`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 
@@ -30,6 +31,21 @@ IDX = {n: i for i, n in enumerate(CANONICAL_JOINTS)}
 
 def _side_free(name: str) -> str:
     return name[2:] if name[:2] in ("l_", "r_") else name
+
+
+def _below(joint: str) -> list[int]:
+    """The joint and every joint below it in the tree."""
+    out = [IDX[joint]]
+    for p, c in CHAIN:
+        if p == joint:
+            out += _below(c)
+    return out
+
+
+def unit_directions(q: np.ndarray) -> np.ndarray:
+    """u (T, 1 + N_DIRS, 3): the root, then each direction of ``q`` scaled to unit length."""
+    d = q[:, 3:].reshape(len(q), N_DIRS, 3)
+    return np.concatenate([q[:, None, :3], d / np.linalg.norm(d, axis=2, keepdims=True)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -53,6 +69,17 @@ class Skeleton:
     def bone_length(self, parent: str, child: str) -> float:
         return self.lengths[f"{_side_free(parent)}-{_side_free(child)}"]
 
+    def lever(self) -> np.ndarray:
+        """(19, 1 + N_DIRS): x_tj = sum_k lever_jk u_tk. Column 0 (the root) is all ones; the hip axis
+        moves the left leg by +W/2 and the right leg by -W/2; bone k moves the joints below its child by L_k."""
+        lev = np.zeros((len(CANONICAL_JOINTS), 1 + N_DIRS))
+        lev[:, 0] = 1.0
+        lev[_below("l_hip"), 1] = 0.5 * self.hip_width
+        lev[_below("r_hip"), 1] = -0.5 * self.hip_width
+        for k, (p, c) in enumerate(CHAIN, start=2):
+            lev[_below(c), k] = self.bone_length(p, c)
+        return lev
+
     def initial_params(self, joints: np.ndarray) -> np.ndarray:
         """Parameters (T, N_VARS) whose pose points each bone along the input's bone."""
         T = len(joints)
@@ -65,43 +92,11 @@ class Skeleton:
             q[:, 3 + 3 * k: 6 + 3 * k] = d / np.where(n > 1e-9, n, 1.0)
         return q
 
-    def forward(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, float, np.ndarray]]]:
-        """Joint positions (T, 19, 3) and, per direction k, (k, child joint, length, d-hat (T,3))."""
-        T = len(q)
-        x = np.zeros((T, len(CANONICAL_JOINTS), 3))
-        root = q[:, :3]
-        x[:, IDX["pelvis"]] = root
-        parts = []
-        h = q[:, 3:6]
-        hn = np.linalg.norm(h, axis=1, keepdims=True)
-        hh = h / hn
-        x[:, IDX["l_hip"]] = root + 0.5 * self.hip_width * hh
-        x[:, IDX["r_hip"]] = root - 0.5 * self.hip_width * hh
-        parts.append((0, -1, 0.5 * self.hip_width, h, hn))
-        for k, (p, c) in enumerate(CHAIN, start=1):
-            d = q[:, 3 + 3 * k: 6 + 3 * k]
-            n = np.linalg.norm(d, axis=1, keepdims=True)
-            L = self.bone_length(p, c)
-            x[:, IDX[c]] = x[:, IDX[p]] + L * d / n
-            parts.append((k, IDX[c], L, d, n))
-        return x, parts
-
-
-@cache
-def descendants() -> dict[int, list[tuple[int, float]]]:
-    """(joint, sign) moved by each direction k: the hip axis (k = 0) moves the left leg by +h and
-    the right leg by -h; every bone moves the joints below its child by +d."""
-    children: dict[str, list[str]] = {}
-    for p, c in CHAIN:
-        children.setdefault(p, []).append(c)
-
-    def below(j: str) -> list[str]:
-        out = [j]
-        for c in children.get(j, []):
-            out += below(c)
-        return out
-
-    out = {0: [(IDX[n], 1.0) for n in below("l_hip")] + [(IDX[n], -1.0) for n in below("r_hip")]}
-    for k, (_p, c) in enumerate(CHAIN, start=1):
-        out[k] = [(IDX[n], 1.0) for n in below(c)]
-    return out
+    def forward(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, float, np.ndarray, np.ndarray]]]:
+        """Joint positions (T, 19, 3) and, per direction k, (k, child joint, length, d (T, 3), |d| (T, 1));
+        the hip axis (k = 0) has child -1 and length W/2."""
+        x = self.lever() @ unit_directions(q)
+        parts = [(0, -1, 0.5 * self.hip_width)] + [(k, IDX[c], self.bone_length(p, c))
+                                                      for k, (p, c) in enumerate(CHAIN, start=1)]
+        return x, [(k, c, L, d, np.linalg.norm(d, axis=1, keepdims=True))
+                   for (k, c, L), d in zip(parts, np.split(q[:, 3:], N_DIRS, axis=1), strict=True)]

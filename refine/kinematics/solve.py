@@ -1,7 +1,8 @@
-"""The kinematic fit: one sparse nonlinear least-squares problem over the whole sequence.
+"""The kinematic fit: one nonlinear least-squares problem over the whole sequence.
 
-Unknowns per frame: the skeleton's root and bone directions (:mod:`refine.kinematics.skeleton`).
-Residuals, each divided by a scale in its own units (:class:`KinematicsConfig`):
+Unknowns q per frame: the skeleton's root and one direction d_k per bone (:mod:`refine.kinematics.skeleton`);
+the joint positions are linear in the root and the unit directions, x_t = lever u_t. Residuals, each divided by
+a scale in its own units (:class:`KinematicsConfig`):
 
     shape     c_tj ((x_tj - x_t,pelvis) - (y_tj - y_t,pelvis)) / sigma_data    Huber-weighted (IRLS), confidence c
     place     absolute_weight c_tj (x_tj - y_tj) / sigma_data   (not for root-relative input: its path is free)
@@ -12,9 +13,20 @@ Residuals, each divided by a scale in its own units (:class:`KinematicsConfig`):
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
     gauge     (|d| - 1) / 1                                    bone directions near unit length
 
-J = A (dr/dx, sparse, linear in x) times X (dx/dq, block-diagonal per frame); the normal equations
-J'J = X' (A'A) X + ... are formed from A'A, computed once, so one iteration costs O(T);
-Levenberg-Marquardt steps solve (J'J + mu diag(J'J)) dq = -J'r by banded Cholesky.
+Levenberg-Marquardt steps solve (J'J + mu diag(J'J) + 1e-9) dq = -J'r, without ever forming J. Positions
+depend on d_k only through d_k / |d_k|, so each direction step splits into a tangent pair (an orthonormal basis
+B_k normal to d_k, moving u_k by B_k / |d_k|) and a radial part that only the gauge and the damping see; the
+radial unknowns are eliminated in closed form (a 3x3 Schur complement per bone and frame), leaving 37 unknowns
+per frame (root + tangent pairs). Their J'J couples frames t and t + d, d <= 2 (the smooth term), blockwise:
+
+    J'J_(t,i),(t+d,i') = G_t,t+d[k(i), k(i')] (b_t,i . b_t+d,i')  +  foot terms
+
+with b the displacement of u per unit of unknown i and k(i) its lever column. The shape, place and smooth terms
+(and planted's horizontal projector, split as I - e_z e_z') weigh x, y, z alike, so in u they are G (x) I_3 with
+G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left of the foot terms
+is rank one per point and frame, along e_z (planted) and n (on floor, above). Ordered so that unknowns of bones
+sharing a joint sit close together, frame after frame, J'J is banded with bandwidth 2 * 37 + 20; its Cholesky
+factorization makes an iteration cost O(T).
 """
 
 from __future__ import annotations
@@ -23,15 +35,28 @@ import logging
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.linalg import solveh_banded
 
 from ..skeletons import CONTACT_POINTS
-from .skeleton import IDX, N_DIRS, N_VARS, Skeleton, descendants
+from .skeleton import CHAIN, IDX, N_DIRS, Skeleton, unit_directions
 
 log = logging.getLogger(__name__)
 FOOT = [IDX[n] for n in CONTACT_POINTS]
 J = len(IDX)
+PELVIS = IDX["pelvis"]
+# The unknowns of a frame in band order, named by lever column (the root, the hip axis, a bone by its child):
+# each leg beside the hip axis, the root in the middle, each arm beside the neck bone. Unknowns couple across
+# frames where their bones share a joint, so this keeps every coupled pair within 20 places of each other.
+_LAYOUT = ("l_knee", "l_ankle", "l_heel", "l_toe", "hips", "r_knee", "r_ankle", "r_heel", "r_toe", "root",
+           "l_shoulder", "l_elbow", "l_wrist", "neck", "head", "r_shoulder", "r_elbow", "r_wrist")
+_COLUMN = {"root": 0, "hips": 1} | {c: k for k, (_p, c) in enumerate(CHAIN, start=2)}
+GROUP = np.array([_COLUMN[n] for n in _LAYOUT for _ in range(3 if n == "root" else 2)])  # lever column per unknown
+N_Q = len(GROUP)  # unknowns per frame: the root and a tangent pair per direction
+_BY_COLUMN = np.argsort(GROUP, kind="stable")
+ROOT_Q, PAIR_Q = _BY_COLUMN[:3], _BY_COLUMN[3:].reshape(N_DIRS, 2)  # positions of the root, of each direction
+LEGS = 1 + int(np.max(ROOT_Q))  # the unknowns that move the feet lead the layout: legs, hip axis, root
+SECOND_DIFFERENCE = (1.0, -2.0, 1.0)
+CHUNK = 32  # frames per block of the assembly: its temporaries stay in cache, so long motions cost no more per frame
 
 
 @dataclass(frozen=True)
@@ -66,173 +91,233 @@ class Terms:
     config: KinematicsConfig = field(default_factory=KinematicsConfig)
 
 
-def _position_operator(T: int, terms: Terms) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Linear part: residuals r = A x + b over positions x (T*J*3) for data, smooth, planted, on-floor."""
-    c = terms.config
-    n_x = T * J * 3
-    blocks, offsets = [], []
+@dataclass(frozen=True)
+class _Weights:
+    """1 / scale of every residual of one solve, zero where a term is off."""
 
-    def xi(t, j, a):
-        return (t * J + j) * 3 + a
+    shape: np.ndarray  # (T, J)
+    place: np.ndarray  # (T, J)
+    smooth: float
+    planted: np.ndarray  # (T-1, 4), per step t -> t+1
+    stay: np.ndarray  # (T, 4): sum of planted^2 over the steps into and out of each frame
+    floor: np.ndarray  # (T, 4)
+    above: float
 
-    # data: pelvis-relative shape, plus the absolute positions at absolute_weight (none for root-relative input)
-    tt, jj, aa = np.meshgrid(np.arange(T), np.arange(J), np.arange(3), indexing="ij")
-    w = np.repeat(terms.w[..., None], 3, axis=2) / c.sigma_data_m
-    rows = np.arange(T * J * 3)
-    cols = xi(tt, jj, aa).ravel()
-    pel = xi(tt, np.full_like(jj, IDX["pelvis"]), aa).ravel()
-    y_rel = terms.y - terms.y[:, [IDX["pelvis"]]]
-    relative = sp.csr_matrix((w.ravel(), (rows, cols)), shape=(T * J * 3, n_x)) - sp.csr_matrix(
-        (w.ravel(), (rows, pel)), shape=(T * J * 3, n_x))
-    blocks.append(relative)
-    offsets.append(-(w * y_rel).ravel())
-    if not terms.root_relative and c.absolute_weight > 0:
-        wa = c.absolute_weight * w
-        blocks.append(sp.csr_matrix((wa.ravel(), (rows, cols)), shape=(T * J * 3, n_x)))
-        offsets.append(-(wa * terms.y).ravel())
-    # smooth
-    a_sigma = c.sigma_data_m * (2 * np.pi * c.smooth_cutoff_hz) ** 2
-    k = terms.fps**2 / a_sigma
-    D2 = sp.diags([np.ones(T - 2), -2 * np.ones(T - 2), np.ones(T - 2)], [0, 1, 2], shape=(T - 2, T))
-    blocks.append(k * sp.kron(D2, sp.identity(J * 3), format="csr"))
-    offsets.append(np.zeros((T - 2) * J * 3))
-    # planted (horizontal velocity of contact points)
-    step = terms.contacts[1:] | terms.contacts[:-1]  # into and out of contact too: the foot lands still
-    t_idx, p_idx = np.nonzero(step)
-    if len(t_idx):
-        edge = ~(terms.contacts[1:] & terms.contacts[:-1])[t_idx, p_idx]
-        kv = terms.fps / c.planted_speed_mps * np.where(edge, c.landing_weight, 1.0)
-        r, cc, vv = [], [], []
-        for a in range(2):
-            row = np.arange(len(t_idx)) * 2 + a
-            j = np.array(FOOT)[p_idx]
-            r += [row, row]
-            cc += [xi(t_idx + 1, j, a), xi(t_idx, j, a)]
-            vv += [kv, -kv]
-        blocks.append(sp.csr_matrix((np.concatenate(vv), (np.concatenate(r), np.concatenate(cc))),
-                                    shape=(2 * len(t_idx), n_x)))
-        offsets.append(np.zeros(2 * len(t_idx)))
-    # on floor
+    @staticmethod
+    def of(terms: Terms) -> _Weights:
+        c = terms.config
+        shape = terms.w / c.sigma_data_m
+        place = (c.absolute_weight if not terms.root_relative else 0.0) * shape
+        step = terms.contacts[1:] | terms.contacts[:-1]  # into and out of contact too: the foot lands still
+        both = terms.contacts[1:] & terms.contacts[:-1]
+        planted = terms.fps / c.planted_speed_mps * np.where(both, 1.0, c.landing_weight) * step
+        stay = np.zeros(terms.contacts.shape)
+        stay[1:] += planted**2
+        stay[:-1] += planted**2
+        floor = (terms.contacts / c.floor_sigma_m) if terms.normal is not None else np.zeros(terms.contacts.shape)
+        smooth = terms.fps**2 / (c.sigma_data_m * (2 * np.pi * c.smooth_cutoff_hz) ** 2)
+        return _Weights(shape, place, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m)
+
+
+def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
+    """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted[, on floor, above])."""
+    y = terms.y
+    out = [wt.shape[..., None] * ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])),
+           wt.place[..., None] * (x - y),
+           wt.smooth * (x[2:] - 2 * x[1:-1] + x[:-2]),
+           wt.planted[..., None] * (x[1:, FOOT, :2] - x[:-1, FOOT, :2])]
     if terms.normal is not None:
-        t_idx, p_idx = np.nonzero(terms.contacts)
-        if len(t_idx):
-            kf = 1.0 / c.floor_sigma_m
-            row = np.repeat(np.arange(len(t_idx)), 3)
-            j = np.array(FOOT)[p_idx]
-            col = np.stack([xi(t_idx, j, a) for a in range(3)], axis=1).ravel()
-            val = np.tile(kf * terms.normal, len(t_idx))
-            blocks.append(sp.csr_matrix((val, (row, col)), shape=(len(t_idx), n_x)))
-            offsets.append(np.full(len(t_idx), -kf * terms.normal @ terms.point))
-    return sp.vstack(blocks, format="csr"), np.concatenate(offsets)
-
-
-def _dx_dq(q: np.ndarray, parts) -> sp.csr_matrix:
-    """Sparse Jacobian of positions (T*J*3) w.r.t. parameters (T*N_VARS), block-diagonal per frame."""
-    T = len(q)
-    below = descendants()
-    rows, cols, vals = [], [], []
-    t = np.arange(T)
-    eye = np.eye(3)
-    for j in range(J):  # root
-        for a in range(3):
-            rows.append((t * J + j) * 3 + a)
-            cols.append(t * N_VARS + a)
-            vals.append(np.ones(T))
-    for k, _child, L, d, n in parts:
-        dh = d / n
-        P = (eye[None] - dh[:, :, None] * dh[:, None, :]) / n[:, :, None]  # (T, 3, 3)
-        for j, s in below[k]:
-            for a in range(3):
-                for b in range(3):
-                    rows.append((t * J + j) * 3 + a)
-                    cols.append(t * N_VARS + 3 + 3 * k + b)
-                    vals.append(s * L * P[:, a, b])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(T * J * 3, T * N_VARS))
-
-
-def _residuals(skel: Skeleton, q: np.ndarray, A: sp.csr_matrix, b: np.ndarray, terms: Terms,
-               normal_eq: tuple[sp.csr_matrix, sp.csr_matrix] | None = None):
-    """Residual vector r(q); with ``normal_eq`` = (A'A, A') also the Gauss-Newton system (J'J, J'r),
-    formed as X' (A'A) X + penalty and gauge parts, without building J itself."""
-    x, parts = skel.forward(q)
-    T = len(q)
-    r_lin = A @ x.ravel() + b
-    pieces_r = [r_lin]
-    pen_rows = None
-    if terms.normal is not None:  # penetration, active set
         h = (x[:, FOOT] - terms.point) @ terms.normal
-        t_idx, p_idx = np.nonzero(h < 0)
-        if len(t_idx):
-            kp = 1.0 / terms.config.penetration_sigma_m
-            pieces_r.append(kp * h[t_idx, p_idx])
-            rows = np.repeat(np.arange(len(t_idx)), 3)
-            j = np.array(FOOT)[p_idx]
-            cols = np.stack([(t_idx * J + j) * 3 + a for a in range(3)], axis=1).ravel()
-            pen_rows = sp.csr_matrix((np.tile(kp * terms.normal, len(t_idx)), (rows, cols)),
-                                     shape=(len(t_idx), T * J * 3))
-    norms = np.stack([n[:, 0] for *_, n in parts], axis=1)  # gauge: |d| - 1, (T, N_DIRS)
-    pieces_r.append((norms - 1.0).ravel())
-    r = np.concatenate(pieces_r)
-    if normal_eq is None:
-        return r, None
-    AtA, At = normal_eq
-    X = _dx_dq(q, parts)
-    XT = X.T.tocsr()
-    JtJ = XT @ (AtA @ X)
-    g = XT @ (At @ r_lin)
-    if pen_rows is not None:
-        JP = pen_rows @ X
-        JtJ = JtJ + JP.T @ JP
-        g = g + JP.T @ pieces_r[1]
-    rows, cols, vals = [], [], []
-    for k, *_rest, d, n in parts:
-        dh = d / n
-        for bb in range(3):
-            rows.append(np.arange(T) * N_DIRS + k)
-            cols.append(np.arange(T) * N_VARS + 3 + 3 * k + bb)
-            vals.append(dh[:, bb])
-    G = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(T * N_DIRS, T * N_VARS))
-    JtJ = JtJ + G.T @ G
-    g = g + G.T @ pieces_r[-1]
-    return r, (JtJ, g)
+        out += [wt.floor * h, wt.above * np.minimum(h, 0.0)]
+    return out
 
 
-def _upper_banded(M: sp.spmatrix) -> tuple[np.ndarray, int]:
-    """Upper band storage of a symmetric matrix for LAPACK's banded Cholesky (frame-major unknowns
-    couple only neighbouring frames, so the band is a few frames of unknowns wide and cost is O(T))."""
-    M = M.tocsr()  # sums of CSR matrices are canonical: no duplicate entries
-    n = M.shape[0]
-    row = np.repeat(np.arange(n), np.diff(M.indptr))
-    up = row <= M.indices
-    bw = int(np.max(M.indices[up] - row[up])) if up.any() else 0
-    ab = np.zeros((bw + 1, n))
-    ab[bw + row[up] - M.indices[up], M.indices[up]] = M.data[up]
-    return ab, bw
+def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights) -> np.ndarray:
+    """d(0.5 |r|^2)/dx (T, J, 3): the residuals of :func:`_residuals` pulled back through their linear maps."""
+    shape, place, smooth, planted = r[:4]
+    gs = wt.shape[..., None] * shape
+    gx = gs + wt.place[..., None] * place
+    gx[:, PELVIS] -= gs.sum(axis=1)
+    gx[:-2] += wt.smooth * smooth
+    gx[1:-1] -= 2 * wt.smooth * smooth
+    gx[2:] += wt.smooth * smooth
+    gp = wt.planted[..., None] * planted
+    gx[1:, FOOT, :2] += gp
+    gx[:-1, FOOT, :2] -= gp
+    if terms.normal is not None:
+        floor, above = r[4:]
+        gx[:, FOOT] += (wt.floor * floor + wt.above * above)[..., None] * terms.normal
+    return gx
+
+
+def _second_difference_gram(T: int) -> list[np.ndarray]:
+    """Diagonals d = 0, 1, 2 of D'D, D the (T-2, T) second-difference matrix."""
+    n = max(T - 2, 0)
+    gram = [np.zeros(max(T - d, 0)) for d in range(3)]
+    for d in range(3):
+        for i in range(3 - d):
+            gram[d][i: i + n] += SECOND_DIFFERENCE[i] * SECOND_DIFFERENCE[i + d]
+    return gram
+
+
+def _isotropic_gram(lever: np.ndarray, wt: _Weights) -> np.ndarray:
+    """G_t,t+d[k(i), k(i')] as a row band (T, N_Q, 3 N_Q), [t, i, N_Q d + i'] for d = 0, 1, 2: the u-space
+    Hessian of the terms that weigh x, y, z alike, expanded to the unknowns. These are shape, place, smooth and
+    the isotropic part of planted (its horizontal projector is I - e_z e_z')."""
+    T = len(wt.shape)
+    rel = lever - lever[PELVIS]  # x_tj - x_t,pelvis = rel_j u_t
+    lev, rel = lever[:, GROUP], rel[:, GROUP]
+
+    def outer(m: np.ndarray) -> np.ndarray:  # (joints, N_Q * N_Q): m_j m_j' per joint
+        return (m[:, :, None] * m[:, None, :]).reshape(len(m), -1)
+
+    rel2, lev2, foot2 = outer(rel), outer(lev), outer(lev[FOOT])
+    smooth = wt.smooth**2 * lev.T @ lev
+    diff = _second_difference_gram(T)
+    planted = np.concatenate([wt.planted, np.zeros((1, len(FOOT)))]) ** 2  # step t -> t+1, none after the last
+    gram = np.zeros((T, N_Q, 3 * N_Q))
+    for a in range(0, T, CHUNK):
+        b = min(a + CHUNK, T)
+        own = wt.shape[a:b] ** 2 @ rel2 + wt.place[a:b] ** 2 @ lev2 + wt.stay[a:b] @ foot2
+        gram[a:b, :, :N_Q] = own.reshape(-1, N_Q, N_Q)
+        gram[a:b, :, N_Q: 2 * N_Q] = -(planted[a:b] @ foot2).reshape(-1, N_Q, N_Q)
+        for d, g in enumerate(diff):
+            gram[a: min(b, len(g)), :, N_Q * d: N_Q * (d + 1)] += g[a:b, None, None] * smooth
+    return gram
+
+
+def _bandwidth(lever: np.ndarray) -> int:
+    """Lower bandwidth of J'J over frame-major unknowns: frame t couples with t + 2 where bones share a joint."""
+    used = (lever[:, GROUP] != 0).astype(float)
+    i, j = np.nonzero(used.T @ used)
+    return 2 * N_Q + int(np.max(j - i))
+
+
+def _tangent_pairs(dh: np.ndarray) -> np.ndarray:
+    """(..., 2, 3): an orthonormal pair normal to each unit vector of dh (..., 3)."""
+    axis = np.eye(3)[np.argmin(np.abs(dh), axis=-1)]  # the axis least aligned with dh
+    b1 = np.cross(dh, axis)
+    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
+    return np.stack([b1, np.cross(dh, b1)], axis=-2)
+
+
+def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x: np.ndarray, r: list[np.ndarray],
+                      terms: Terms, wt: _Weights, out: np.ndarray) -> np.ndarray:
+    """Gauss-Newton matrix and gradient J'r (T, N_Q) of the position residuals r at the pose x, over unknowns
+    that move u along ``bases`` (T, N_Q, 3). J'J goes to ``out`` (T N_Q, kd + 1) in LAPACK's lower band storage,
+    transposed: out[(t, i), k] = J'J_(t,i),(t,i)+k. It is built frame block by frame block as a row band,
+    row[t, i, N_Q d + i'] = J'J_(t,i),(t+d,i') for d = 0, 1, 2, then sheared into place."""
+    T, kd = len(bases), out.shape[1] - 1
+    bt = np.concatenate([bases.transpose(0, 2, 1), np.zeros((2, 3, N_Q))])  # frames past the end move nothing
+    # the anisotropic rest of the foot terms: rank one along e_z (planted) and n (on floor, above), on the
+    # unknowns that move the feet (a leading block of the layout)
+    legs = lever[FOOT][:, GROUP[:LEGS]]
+    vertical = legs * bases[:, None, :LEGS, 2]  # (T, 4, LEGS): dz_tp/de
+    rows, weights = [vertical], [-wt.stay]
+    if terms.normal is not None:
+        h = (x[:, FOOT] - terms.point) @ terms.normal
+        rows.append(legs * (bases[:, :LEGS] @ terms.normal)[:, None])  # d(n . x_tp)/de
+        weights.append(wt.floor**2 + wt.above**2 * (h < 0))
+    R, W = np.concatenate(rows, axis=1), np.concatenate(weights, axis=1)
+    row = np.zeros((CHUNK, N_Q, N_Q + kd))  # columns past 3 N_Q stay zero
+    for a in range(0, T, CHUNK):
+        b = min(a + CHUNK, T)
+        blk = row[: b - a]
+        ahead = np.concatenate([bt[a:b], bt[a + 1: b + 1], bt[a + 2: b + 2]], axis=2)  # frames t, t+1, t+2
+        np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : 3 * N_Q])
+        blk[:, :LEGS, :LEGS] += (R[a:b] * W[a:b, :, None]).transpose(0, 2, 1) @ R[a:b]
+        nxt = min(b + 1, T)
+        blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += ((vertical[a: nxt - 1] * wt.planted[a: nxt - 1, :, None] ** 2)
+                                                        .transpose(0, 2, 1) @ vertical[a + 1: nxt])
+        s = blk.strides
+        out[a * N_Q: b * N_Q].reshape(b - a, N_Q, kd + 1)[:] = np.lib.stride_tricks.as_strided(
+            blk, shape=(b - a, N_Q, kd + 1), strides=(s[0], s[1] + s[2], s[2]))
+    gu = lever.T @ _gradient_x(r, terms, wt)  # (T, 1 + N_DIRS, 3)
+    return np.einsum("tia,tia->ti", bases, gu[:, GROUP])
+
+
+class _Linearization:
+    """The LM system at q, in tangent-radial coordinates, ready to solve for any damping mu. J'J is kept in
+    ``band`` and each solve factorizes a damped copy in ``work`` (buffers (T N_Q, kd + 1), reused by the solve)."""
+
+    def __init__(self, lever: np.ndarray, gram: np.ndarray, q: np.ndarray, x: np.ndarray, r: list[np.ndarray],
+                 terms: Terms, wt: _Weights, band: np.ndarray, work: np.ndarray):
+        T = len(q)
+        d = q[:, 3:].reshape(T, N_DIRS, 3)
+        n = np.linalg.norm(d, axis=2, keepdims=True)
+        self.dh = d / n
+        self.pairs = _tangent_pairs(self.dh)  # (T, N_DIRS, 2, 3)
+        bases = np.empty((T, N_Q, 3))
+        bases[:, ROOT_Q] = np.eye(3)
+        bases[:, PAIR_Q.ravel()] = (self.pairs / n[..., None]).reshape(T, 2 * N_DIRS, 3)  # dx/dd = L P / |d|
+        self.g = _normal_equations(lever, gram, bases, x, r[:-1], terms, wt, band)
+        self.band, self.work = band, work
+        self.gauge = r[-1]  # |d| - 1: its gradient is radial
+        # diag(J'J) in q's own (Cartesian) coordinates, for the Marquardt scaling
+        diag, sub = band[:, 0].reshape(T, N_Q), band[:, 1].reshape(T, N_Q)
+        self.root_diag = diag[:, ROOT_Q]
+        first, second, cross = diag[:, PAIR_Q[:, 0]], diag[:, PAIR_Q[:, 1]], sub[:, PAIR_Q[:, 0]]
+        blocks = np.stack([np.stack([first, cross], axis=-1), np.stack([cross, second], axis=-1)], axis=-2)
+        self.dir_diag = ((blocks @ self.pairs) * self.pairs).sum(axis=2) + self.dh**2
+
+    def step(self, mu: float) -> np.ndarray:
+        """dq (T, N_VARS) solving (J'J + mu diag(J'J) + 1e-9) dq = -J'r."""
+        T = len(self.g)
+        m = mu * self.dir_diag + 1e-9  # damping of each direction's Cartesian components
+        pm = self.pairs * m[:, :, None, :]
+        a = (pm * self.dh[:, :, None, :]).sum(axis=3)  # tangent-radial coupling
+        c = 1.0 + (m * self.dh**2).sum(axis=2)  # radial: gauge + damping
+        pair = pm @ self.pairs.transpose(0, 1, 3, 2) - a[..., :, None] * a[..., None, :] / c[..., None, None]
+        np.copyto(self.work, self.band)
+        diag, sub = self.work[:, 0].reshape(T, N_Q), self.work[:, 1].reshape(T, N_Q)
+        diag[:, ROOT_Q] += mu * self.root_diag + 1e-9
+        diag[:, PAIR_Q[:, 0]] += pair[..., 0, 0]
+        diag[:, PAIR_Q[:, 1]] += pair[..., 1, 1]
+        sub[:, PAIR_Q[:, 0]] += pair[..., 1, 0]
+        rhs = -self.g
+        rhs[:, PAIR_Q] += a * (self.gauge / c)[..., None]
+        e = solveh_banded(self.work.T, rhs.ravel(), lower=True, overwrite_ab=True, check_finite=False)
+        e = e.reshape(T, N_Q)
+        tangent = e[:, PAIR_Q]
+        radial = -(self.gauge + (a * tangent).sum(axis=2)) / c
+        dirs = (tangent[..., None] * self.pairs).sum(axis=2) + radial[..., None] * self.dh
+        return np.concatenate([e[:, ROOT_Q], dirs.reshape(T, -1)], axis=1)
+
+
+def _evaluate(lever: np.ndarray, q: np.ndarray, terms: Terms, wt: _Weights) -> tuple[np.ndarray, list, float]:
+    """Positions, residuals (the position terms, then the gauge) and cost 0.5 |r|^2 at q."""
+    x = lever @ unit_directions(q)
+    r = _residuals(x, terms, wt)
+    r.append(np.linalg.norm(q[:, 3:].reshape(len(q), N_DIRS, 3), axis=2) - 1.0)
+    return x, r, 0.5 * sum(float(np.sum(v * v)) for v in r)
+
+
+def _count(r: list[np.ndarray], wt: _Weights) -> int:
+    """Number of residuals that are on (weight > 0; for the above term, points below the floor)."""
+    shape, place, smooth = r[:3]
+    n = shape.size + (place.size if wt.place.any() else 0) + smooth.size + 2 * np.count_nonzero(wt.planted)
+    if len(r) > 5:  # on floor and above
+        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[5])
+    return int(n + r[-1].size)
 
 
 def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[np.ndarray, dict]:
     """Minimise 0.5 |r(q)|^2 from q0; returns q and a report (iterations, cost, status)."""
-    T = len(q0)
-    A, b = _position_operator(T, terms)
-    normal_eq = ((A.T @ A).tocsr(), A.T.tocsr())
+    lever = skel.lever()
+    wt = _Weights.of(terms)
+    gram = _isotropic_gram(lever, wt)
+    band = np.empty((len(q0) * N_Q, _bandwidth(lever) + 1))
+    work = np.empty_like(band)
     q = q0.copy()
-    r, system = _residuals(skel, q, A, b, terms, normal_eq)
-    cost = 0.5 * r @ r
+    x, r, cost = _evaluate(lever, q, terms, wt)
     mu = 1e-3
     status = "max_iterations"
     it = 0
     for it in range(1, terms.config.max_iterations + 1):
-        JtJ, g = system
-        banded, bw = _upper_banded(JtJ)
-        diag = banded[bw].copy()
+        system = _Linearization(lever, gram, q, x, r, terms, wt, band, work)
         while True:
-            banded[bw] = diag * (1.0 + mu) + 1e-9
-            step = -solveh_banded(banded, g, check_finite=False)
-            q_new = q + step.reshape(q.shape)
-            r_new, _ = _residuals(skel, q_new, A, b, terms)
-            cost_new = 0.5 * r_new @ r_new
+            q_new = q + system.step(mu)
+            x_new, r_new, cost_new = _evaluate(lever, q_new, terms, wt)
             if cost_new < cost:
                 break
             mu *= 10
@@ -243,11 +328,10 @@ def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[n
             break
         rel = (cost - cost_new) / max(cost, 1e-12)
         log.debug("LM %d: cost %.6g (-%.2e), mu %.1e", it, cost_new, rel, mu)
-        q, r, cost = q_new, r_new, cost_new
-        _, system = _residuals(skel, q, A, b, terms, normal_eq)
+        q, x, r, cost = q_new, x_new, r_new, cost_new
         mu = max(mu / 3, 1e-9)
         if rel < terms.config.tolerance:
             status = "converged"
             break
     return q, {"iterations": it, "cost": float(cost), "status": status, "variables": int(q.size),
-               "residuals": int(r.size)}
+               "residuals": _count(r, wt)}
