@@ -12,14 +12,16 @@ from .variables import Frame
 
 
 class Cost(Part):
-    """expr = |residual|^2 / (sigma^2 fps) per window."""
+    """expr = |residual|^2 / (sigma^2 fps) per window, sigma the config field named ``scale``."""
+
+    scale = ""
 
     def residual(self, frames: list[Frame], params: list[ca.SX]) -> ca.SX:
         raise NotImplementedError
 
     @property
     def sigma(self) -> float:
-        raise NotImplementedError
+        return float(getattr(self.config, self.scale))
 
     def expr(self, frames: list[Frame], params: list[ca.SX]) -> ca.SX:
         return ca.sumsqr(self.residual(frames, params)) / (self.sigma**2 * self.ref.fps)
@@ -30,9 +32,7 @@ class ComTracking(Cost):
 
     name = "com tracking"
 
-    @property
-    def sigma(self):
-        return self.config.com_sigma_m
+    scale = "com_sigma_m"
 
     def residual(self, frames, params):
         return frames[0].c - params[0][COM_K]
@@ -43,9 +43,7 @@ class OrientationTracking(Cost):
 
     name = "orientation tracking"
 
-    @property
-    def sigma(self):
-        return self.config.orientation_sigma_rad
+    scale = "orientation_sigma_rad"
 
     def residual(self, frames, params):
         return frames[0].theta
@@ -56,9 +54,7 @@ class AngularMomentumTracking(Cost):
 
     name = "angular momentum tracking"
 
-    @property
-    def sigma(self):
-        return self.config.angmom_sigma
+    scale = "angmom_sigma"
 
     def residual(self, frames, params):
         return frames[0].angmom - params[0][ANGMOM_K]
@@ -69,9 +65,7 @@ class PointTracking(Cost):
 
     name = "point tracking"
 
-    @property
-    def sigma(self):
-        return self.config.point_sigma_m
+    scale = "point_sigma_m"
 
     def residual(self, frames, params):
         return frames[0].points - params[0][POINTS_K]
@@ -83,9 +77,7 @@ class ForceRate(Cost):
 
     name, window = "force rate", 2
 
-    @property
-    def sigma(self):
-        return self.config.force_rate_sigma_bw_s
+    scale = "force_rate_sigma_bw_s"
 
     def residual(self, frames, params):
         (a, b), held = frames, params[0][HELD]
@@ -97,9 +89,7 @@ class ComJerk(Cost):
 
     name, window = "com jerk", 4
 
-    @property
-    def sigma(self):
-        return self.config.jerk_sigma_mps3
+    scale = "jerk_sigma_mps3"
 
     def residual(self, frames, params):
         a, b, c, d = frames
@@ -115,9 +105,7 @@ class ForceRegularizer(Cost):
 
     name = "force regularizer"
 
-    @property
-    def sigma(self):
-        return self.config.force_sigma_bw
+    scale = "force_sigma_bw"
 
     def residual(self, frames, params):
         fr = frames[0]
