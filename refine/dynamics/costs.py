@@ -31,7 +31,6 @@ class ComTracking(Cost):
     """|c - c_k| / com_sigma_m."""
 
     name = "com tracking"
-
     scale = "com_sigma_m"
 
     def residual(self, frames, params):
@@ -42,7 +41,6 @@ class OrientationTracking(Cost):
     """|theta| / orientation_sigma_rad: the body turns little beyond the kinematic motion."""
 
     name = "orientation tracking"
-
     scale = "orientation_sigma_rad"
 
     def residual(self, frames, params):
@@ -53,7 +51,6 @@ class AngularMomentumTracking(Cost):
     """|L - L_k| / angmom_sigma."""
 
     name = "angular momentum tracking"
-
     scale = "angmom_sigma"
 
     def residual(self, frames, params):
@@ -64,7 +61,6 @@ class PointTracking(Cost):
     """|p_i - p_k,i| / point_sigma_m, floor coordinates, stance and swing alike."""
 
     name = "point tracking"
-
     scale = "point_sigma_m"
 
     def residual(self, frames, params):
@@ -76,7 +72,6 @@ class ForceRate(Cost):
     lift-off too unless ``smooth_touchdown`` is off (then a touch-down may load a point at once)."""
 
     name, window = "force rate", 2
-
     scale = "force_rate_sigma_bw_s"
 
     def residual(self, frames, params):
@@ -88,7 +83,6 @@ class ComJerk(Cost):
     """|c'''| / jerk_sigma_mps3, c''' the third difference x fps^3."""
 
     name, window = "com jerk", 4
-
     scale = "jerk_sigma_mps3"
 
     def residual(self, frames, params):
@@ -104,7 +98,6 @@ class ForceRegularizer(Cost):
     problem. Normal forces are not penalized, so support is not biased below body weight."""
 
     name = "force regularizer"
-
     scale = "force_sigma_bw"
 
     def residual(self, frames, params):
