@@ -1,10 +1,12 @@
 """The NLP: per-frame variables, constraints and costs assembled into one sparse problem, solved by
 IPOPT (MUMPS, exact Hessian) through CasADi.
 
-Each part is one small SX function of a window of frames, ``map``-ed over the sequence inside an
-MX graph: building costs O(1) in the length, and every row couples at most four neighbouring
-frames, so the KKT system is banded and one solve costs O(T). The structure does not depend on
-the contact schedule (it only sets bounds), so the timing loop re-solves the same compiled problem.
+Each part is one small SX function of a window of frames, ``map``-ed over the sequence; the
+reference and the schedule's weights are parameters of the NLP. Every row couples at most four
+neighbouring frames, so the KKT system is banded and one solve costs O(T). Building the exact
+derivatives costs about 28 ms per frame (measured, linear in T): the larger part of the stage's
+time. The structure does not depend on the contact schedule (it only sets bounds and parameters),
+so the timing loop re-solves the same compiled problem.
 Only the angular dynamics ((p - c) x f), heel-toe and reach rows are nonlinear.
 """
 
@@ -56,24 +58,18 @@ def _mapped(part, Z: ca.SX, Q: ca.SX, T: int) -> ca.SX:
     q = [ca.SX.sym(f"q{k}", N_PARAMS) for k in range(w)]
     E = ca.DM(edges(part.config.mu))
     fn = ca.Function(type(part).__name__, z + q, [part.expr([Frame(s, E) for s in z], q)])
-    starts = part.starts(T)
-    if starts == list(range(starts[0], starts[-1] + 1)):  # contiguous: plain slices
-        a, n = starts[0], len(starts)
-        args = [Z[:, a + k: a + k + n] for k in range(w)] + [Q[:, a + k: a + k + n] for k in range(w)]
-    else:
-        idx = np.array(starts)
-        args = [Z[:, (idx + k).tolist()] for k in range(w)] + [Q[:, (idx + k).tolist()] for k in range(w)]
+    starts = np.array(part.starts(T))
+    args = [M[:, (starts + k).tolist()] for M in (Z, Q) for k in range(w)]
     return fn.map(len(starts))(*args)
 
 
 class Problem:
     """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule."""
 
-    def __init__(self, ref: Reference, config: DynamicsConfig, support: np.ndarray | None = None):
+    def __init__(self, ref: Reference, config: DynamicsConfig):
         t0 = time.perf_counter()
         T = ref.n_frames
         self.ref, self.config, self.T = ref, config, T
-        self.support = np.zeros((T, 4)) if support is None else support
         self.Z = ca.SX.sym("z", N_Z, T)
         Q = ca.SX.sym("q", N_PARAMS, T)  # the reference and the schedule's weights: solve-time parameters
         self.constraints = [make(ref, config) for make in CONSTRAINTS]
@@ -103,7 +99,7 @@ class Problem:
         """Solve for the schedule ``contacts`` (T, 4); ``warm``: a previous solution to start from."""
         ref, T = self.ref, self.T
         t0 = time.perf_counter()
-        lbx, ubx = (b.ravel(order="F") for b in bounds(contacts, self.support, self.config))
+        lbx, ubx = (b.ravel(order="F") for b in bounds(contacts, self.config))
         lbg, ubg = self.constraint_bounds(contacts)
         x0 = self.initial_guess(contacts) if warm is None else warm.x
         kw = {} if warm is None else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
