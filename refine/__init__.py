@@ -10,6 +10,13 @@ Typical use::
 
 __version__ = "0.1.0"
 
+import os
+
+# The solvers factor banded systems that a second BLAS thread makes slower, not faster (measured:
+# 1.2x the wall time, 2.4x the CPU), and parallel runs then oversubscribe the cores. One thread,
+# unless the user chose otherwise; this only takes effect if numpy is not imported yet.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 from .config import LoadConfig, RunConfig, load_config
 from .contacts.stage import ContactsConfig, detect_contacts
 from .dynamics import DynamicFit, DynamicsConfig, fit_dynamics
