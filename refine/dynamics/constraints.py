@@ -13,7 +13,7 @@ import numpy as np
 
 from .config import DynamicsConfig
 from .part import Part
-from .reference import ANGMOM_K, HIPS_K, INERTIA_INV, Reference
+from .reference import ANGMOM_K, GRAVITY_MPS2, HIPS_K, INERTIA_INV, Reference
 from .variables import Frame
 
 
@@ -46,7 +46,7 @@ class LinearDynamics(Constraint):
     def expr(self, frames, params):
         a, b, c = frames
         acc = (a.c - 2 * b.c + c.c) * self.ref.fps**2
-        return (acc - ca.DM(self.ref.gravity)) / 9.81 - self.total_force_bw(b)
+        return (acc - ca.DM(self.ref.gravity)) / GRAVITY_MPS2 - self.total_force_bw(b)
 
 
 class EndForces(Constraint):

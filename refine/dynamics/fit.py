@@ -54,7 +54,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     fit = kinematic_fit
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
     problem = Problem(ref, config)
-    sol = problem.solve(fit.contacts.labels)
+    sol = problem.solve(ref.contacts)
     if not sol.success:
         raise StageError(f"dynamics: IPOPT stopped with {sol.report['status']} after {sol.report['iterations']} "
                          "iterations; the kinematic result is kept. Try a larger [dynamics] max_iterations, or "
@@ -70,7 +70,8 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()), **gaps}
     log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
              report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
-    schedule = ContactSchedule(sol.contacts, fit.contacts.scores, fit.contacts.source + " (dynamics timing)")
+    source = fit.contacts.source + (" (dynamics timing)" if moves else "")
+    schedule = ContactSchedule(sol.contacts, fit.contacts.scores, source)
     return DynamicFit(motion, sol.com, sol.forces, schedule, fit.floor, report)
 
 

@@ -89,10 +89,11 @@ class Problem:
         lo, hi = zip(*(c.bounds(contacts) for c in self.constraints), strict=True)
         return (np.concatenate([b.ravel(order="F") for b in lo]), np.concatenate([b.ravel(order="F") for b in hi]))
 
-    def initial_guess(self, contacts: np.ndarray) -> np.ndarray:
+    def initial_guess(self, contacts: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """The kinematic trajectories, no extra rotation, body weight shared by the standing points."""
         ref, T = self.ref, self.T
         n_on = np.maximum(contacts.sum(axis=1, keepdims=True), 1)
-        pts = ref.params(contacts, self.config.smooth_touchdown)[POINTS_K].T.reshape(T, 4, 3)
+        pts = params[POINTS_K].T.reshape(T, 4, 3)
         return pack(ref.com, ref.angmom, np.zeros((T, 3)), contacts / n_on, pts)
 
     def solve(self, contacts: np.ndarray, warm: Solution | None = None) -> Solution:
@@ -101,9 +102,10 @@ class Problem:
         t0 = time.perf_counter()
         lbx, ubx = (b.ravel(order="F") for b in bounds(contacts, self.config))
         lbg, ubg = self.constraint_bounds(contacts)
-        x0 = self.initial_guess(contacts) if warm is None else warm.x
+        params = ref.params(contacts, self.config.smooth_touchdown)
+        q = params.ravel(order="F")
+        x0 = self.initial_guess(contacts, params) if warm is None else warm.x
         kw = {} if warm is None else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
-        q = ref.params(contacts, self.config.smooth_touchdown).ravel(order="F")
         sol = self.solver(x0=np.clip(x0, lbx, ubx), p=q, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kw)
         stats = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()

@@ -12,14 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..body import body_and_com, qpos_from_joints
-from ..body.model import BodyModel
+from ..body import BodyModel, estimate_bone_lengths, qpos_from_joints
 from ..contacts.schedule import ContactSchedule
 from ..floor import Floor
+from ..metrics.forces import GRAVITY_MPS2
 from ..motion import Motion
 from ..skeletons import CONTACT_POINTS
 
-GRAVITY_MPS2 = 9.81
 N_PARAMS = 43
 COM_K, ANGMOM_K, INERTIA_INV, POINTS_K, HIPS_K = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 27), slice(27, 39)
 HELD = slice(39, 43)  # per point: force-rate weight from t to t+1 (see params)
@@ -71,14 +70,6 @@ class Reference:
     def gravity(self) -> np.ndarray:
         return -GRAVITY_MPS2 * self.floor.normal / np.linalg.norm(self.floor.normal)
 
-    def to_floor(self, x: np.ndarray) -> np.ndarray:
-        """Floor-plane coordinates (..., 2) of points (..., 3)."""
-        return (np.asarray(x) - self.floor.point) @ self.frame[:, :2]
-
-    def from_floor(self, uv: np.ndarray) -> np.ndarray:
-        """Points (..., 3) on the floor from plane coordinates (..., 2)."""
-        return self.floor.point + np.asarray(uv) @ self.frame[:, :2].T
-
     def params(self, contacts: np.ndarray, smooth_touchdown: bool = True) -> np.ndarray:
         """Per-frame numbers the parts read, (N_PARAMS, T): c_k (3), L_k (3), I_k^-1 (9, row-major),
         kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
@@ -97,8 +88,8 @@ class Reference:
     def from_motion(motion: Motion, contacts: ContactSchedule, floor: Floor, mass: float,
                     sex: str = "male") -> Reference:
         joints, names = motion.joints, motion.joint_names
-        body, com = body_and_com(joints, names, mass, sex)
-        qpos = qpos_from_joints(body, joints, names)
+        body = BodyModel.build(estimate_bone_lengths(joints, names), mass=mass, sex=sex)
+        qpos = qpos_from_joints(body, joints, names)  # posed once for COM, inertia and momentum
         pts = motion.select(CONTACT_POINTS)
         hips, knees, ankles = motion.select(HIP_OF), motion.select(KNEE_OF), motion.select(ANKLE_OF)
 
@@ -107,6 +98,6 @@ class Reference:
 
         reach = med(hips, knees) + med(knees, ankles) + med(ankles, pts)  # the straight leg
         heel_toe = med(pts[:, [0, 2]], pts[:, [1, 3]])
-        return Reference(motion.fps, float(mass), com, body.composite_inertia(qpos),
+        return Reference(motion.fps, float(mass), body.com(qpos), body.composite_inertia(qpos),
                          body.angular_momentum(qpos, motion.fps), pts, hips, contacts.labels.copy(), floor,
                          reach, heel_toe, body)
