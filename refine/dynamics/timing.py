@@ -48,10 +48,11 @@ def _releases(sol: Solution, config: DynamicsConfig) -> np.ndarray:
     c, fn = sol.contacts, sol.forces_bw[..., 2]
     _, inside = _edges(c)
     light = fn < config.timing_release_bw
-    before, after = np.roll(light, 1, axis=0), np.roll(light, -1, axis=0)
-    first = inside & np.roll(~c, 1, axis=0)  # swing (or start) before
-    last = inside & np.roll(~c, -1, axis=0)
-    out = light & ((first & after) | (last & before))
+    swing = np.pad(~c, ((1, 1), (0, 0)), constant_values=True)  # before the first frame / after the last
+    lit = np.pad(light, ((1, 1), (0, 0)))
+    first = inside & swing[:-2]  # swing before: a stance start, whose inner neighbour is t+1
+    last = inside & swing[2:]
+    out = light & ((first & lit[2:]) | (last & lit[:-2]))
     return out & (_run_lengths(c) > MIN_STANCE_FRAMES)
 
 

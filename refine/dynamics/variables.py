@@ -56,11 +56,6 @@ class Frame:
         return self.z[THETA]
 
     @property
-    def forces(self) -> ca.SX:
-        """All four forces stacked (12,)."""
-        return ca.vertcat(*[self.f(i) for i in range(4)])
-
-    @property
     def points(self) -> ca.SX:
         """All four points stacked (12,)."""
         return self.z[P[0].start:P[3].stop]
@@ -71,7 +66,7 @@ class Frame:
 
     def f(self, i: int) -> ca.SX:
         """Force on point i, floor frame, body weights."""
-        return self.E @ self.z[B[i]]
+        return self.E @ self.beta(i)
 
     def p(self, i: int) -> ca.SX:
         return self.z[P[i]]
