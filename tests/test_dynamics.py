@@ -22,8 +22,8 @@ MASS = 70.0
 G = 9.81
 
 
-def _pose() -> np.ndarray:
-    """One double-support pose (19, 3) of the synthetic walk, feet flat at heel and toe."""
+def _pose() -> tuple[refine.Motion, np.ndarray]:
+    """The synthetic walk and its first double-support pose (19, 3)."""
     motion, feet = synthetic_walk(fps=FPS)
     t = int(np.flatnonzero(feet.all(axis=1))[0])
     return motion, motion.joints[t]

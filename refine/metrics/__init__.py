@@ -9,7 +9,7 @@ from ..floor import Floor
 from ..motion import Motion
 from ..skeletons import CANONICAL_JOINTS, CONTACT_POINTS
 from .accuracy import f1, joint_errors, series_agreement
-from .forces import force_metrics, implied_force
+from .forces import GRAVITY_MPS2, force_metrics, implied_force
 from .plausibility import Thresholds, foot_metrics
 from .truth import Truth, load_truth
 
@@ -48,7 +48,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
         out["skate_pct_truth_labels"] = truth_feet["skate_pct"]
     if truth.grf is not None:
         t_mass = truth.mass if np.isfinite(truth.mass) else mass
-        bw, t_bw = mass * 9.81, t_mass * 9.81
+        bw, t_bw = mass * GRAVITY_MPS2, t_mass * GRAVITY_MPS2
         valid = truth.grf_valid if truth.grf_valid is not None else np.isfinite(truth.grf[..., 2])
         t_total = np.where(valid.all(axis=1), np.nansum(truth.grf[..., 2], axis=1), np.nan) / t_bw
         up = floor.normal / np.linalg.norm(floor.normal)
