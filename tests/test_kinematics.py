@@ -121,7 +121,9 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
 def test_windowed_fit_is_one_seamless_motion_close_to_the_whole_sequence_fit():
     clean, feet = synthetic_walk(60.0, seconds=12.0)
     noisy, contacts = _noisy(clean), _schedule(clean, feet)
-    whole = fit_kinematics(noisy, contacts)
+    # the whole-sequence problem solved to convergence: the default tolerance stops early, and where it stops is
+    # luck (on this input 1 mm of W-MPJPE either side of the minimum)
+    whole = fit_kinematics(noisy, contacts, KinematicsConfig(tolerance=1e-6, max_iterations=200))
     config = KinematicsConfig(window_s=4.0, overlap_s=1.0)
     windowed = fit_kinematics(noisy, contacts, config)
     assert [p["windows"] for p in windowed.report["passes"]] == [4, 4, 4]

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 class DynamicsConfig:
     """Scales (the residual size that costs as much as one second of a unit residual) and limits.
 
-    com_sigma_m : COM tracking of the kinematic fit, m.
+    com_sigma_m : COM tracking of the kinematic fit, m: about that COM's error on estimated input (at 1 cm
+        the forces followed its noise; refine bench: per-foot vGRF RMSE on forceplate_noisy 34 -> 29 % BW at 2 cm).
     orientation_sigma_rad : the body's extra rotation beyond the kinematic motion, rad.
     angmom_sigma : angular momentum tracking, kg m^2/s.
     point_sigma_m : stance contact points tracking the kinematic foot points, m.
@@ -44,7 +45,7 @@ class DynamicsConfig:
         the frames kept).
     """
 
-    com_sigma_m: float = 0.01
+    com_sigma_m: float = 0.02
     orientation_sigma_rad: float = 0.05
     angmom_sigma: float = 2.0
     point_sigma_m: float = 0.02

@@ -6,6 +6,7 @@ a scale in its own units (:class:`KinematicsConfig`):
 
     shape     c_tj ((x_tj - x_t,pelvis) - (y_tj - y_t,pelvis)) / sigma_data    Huber-weighted (IRLS), confidence c
     place     absolute_weight c_tj (x_tj - y_tj) / sigma_data   (not for root-relative input: its path is free)
+    height    height_weight c_tj n . (x_tj - y_tj) / sigma_data   (likewise; n the floor's normal, +Z before it)
     smooth    (x_t+1,j - 2 x_tj + x_t-1,j) fps^2 / a_sigma,   a_sigma = sigma_data (2 pi f_c)^2
     planted   horizontal (x_t+1,p - x_tp) fps / v_sigma       for a point in contact at t and t+1
               (x landing_weight when in contact at only one of them: feet land and leave slowly)
@@ -23,10 +24,10 @@ per frame (root + tangent pairs). Their J'J couples frames t and t + d, d <= 2 (
 
 with b the displacement of u per unit of unknown i and k(i) its lever column. The shape, place and smooth terms
 (and planted's horizontal projector, split as I - e_z e_z') weigh x, y, z alike, so in u they are G (x) I_3 with
-G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left of the foot terms
-is rank one per point and frame, along e_z (planted) and n (on floor, above). Ordered so that unknowns of bones
-sharing a joint sit close together, frame after frame, J'J is banded with bandwidth 2 * 37 + 20; its Cholesky
-factorization makes an iteration cost O(T).
+G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left is rank one per
+point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n.
+Ordered so that unknowns of bones sharing a joint sit close together, frame after frame, J'J is banded with
+bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T).
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ class KinematicsConfig:
 
     sigma_data_m: float = 0.03
     absolute_weight: float = 0.1  # absolute positions beside the shape: the planted feet carry the path
+    height_weight: float = 1.0  # heights on top, as firm as the shape: the vertical path carries the body's
+    # vertical acceleration (what the forces are made of) and drifts less than the horizontal one
     huber_m: float = 0.05
     smooth_cutoff_hz: float = 6.0
     planted_speed_mps: float = 0.02
@@ -105,6 +108,7 @@ class _Weights:
 
     shape: np.ndarray  # (T, J)
     place: np.ndarray  # (T, J)
+    height: np.ndarray  # (T, J)
     smooth: float
     planted: np.ndarray  # (T-1, 4), per step t -> t+1
     stay: np.ndarray  # (T, 4): sum of planted^2 over the steps into and out of each frame
@@ -116,6 +120,7 @@ class _Weights:
         c = terms.config
         shape = terms.w / c.sigma_data_m
         place = (c.absolute_weight if not terms.root_relative else 0.0) * shape
+        height = (c.height_weight if not terms.root_relative else 0.0) * shape
         step = terms.contacts[1:] | terms.contacts[:-1]  # into and out of contact too: the foot lands still
         both = terms.contacts[1:] & terms.contacts[:-1]
         planted = terms.fps / c.planted_speed_mps * np.where(both, 1.0, c.landing_weight) * step
@@ -124,25 +129,32 @@ class _Weights:
         stay[:-1] += planted**2
         floor = (terms.contacts / c.floor_sigma_m) if terms.normal is not None else np.zeros(terms.contacts.shape)
         smooth = terms.fps**2 / (c.sigma_data_m * (2 * np.pi * c.smooth_cutoff_hz) ** 2)
-        return _Weights(shape, place, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m)
+        return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m)
 
 
 def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
-    """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted[, on floor, above])."""
+    """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted, height[, on floor,
+    above])."""
     y = terms.y
     out = [wt.shape[..., None] * ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])),
            wt.place[..., None] * (x - y),
            wt.smooth * (x[2:] - 2 * x[1:-1] + x[:-2]),
-           wt.planted[..., None] * (x[1:, FOOT, :2] - x[:-1, FOOT, :2])]
+           wt.planted[..., None] * (x[1:, FOOT, :2] - x[:-1, FOOT, :2]),
+           wt.height * ((x - y) @ _up(terms))]
     if terms.normal is not None:
         h = (x[:, FOOT] - terms.point) @ terms.normal
         out += [wt.floor * h, wt.above * np.minimum(h, 0.0)]
     return out
 
 
+def _up(terms: Terms) -> np.ndarray:
+    """The floor's normal once it is fitted, +Z (the loader's up) before."""
+    return terms.normal if terms.normal is not None else np.array([0.0, 0.0, 1.0])
+
+
 def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights) -> np.ndarray:
     """d(0.5 |r|^2)/dx (T, J, 3): the residuals of :func:`_residuals` pulled back through their linear maps."""
-    shape, place, smooth, planted = r[:4]
+    shape, place, smooth, planted, height = r[:5]
     gs = wt.shape[..., None] * shape
     gx = gs + wt.place[..., None] * place
     gx[:, PELVIS] -= gs.sum(axis=1)
@@ -152,8 +164,9 @@ def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights) -> np.ndarray:
     gp = wt.planted[..., None] * planted
     gx[1:, FOOT, :2] += gp
     gx[:-1, FOOT, :2] -= gp
+    gx += (wt.height * height)[..., None] * _up(terms)
     if terms.normal is not None:
-        floor, above = r[4:]
+        floor, above = r[5:]
         gx[:, FOOT] += (wt.floor * floor + wt.above * above)[..., None] * terms.normal
     return gx
 
@@ -234,6 +247,9 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         ahead = np.concatenate([bt[a:b], bt[a + 1: b + 1], bt[a + 2: b + 2]], axis=2)  # frames t, t+1, t+2
         np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : 3 * N_Q])
         blk[:, :LEGS, :LEGS] += (R[a:b] * W[a:b, :, None]).transpose(0, 2, 1) @ R[a:b]
+        if wt.height.any():  # heights: rank one along n per joint, on all unknowns
+            lift = lever[:, GROUP] * (bases[a:b] @ _up(terms))[:, None]  # (frames, J, N_Q): d(n . x_tj)/de
+            blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
         nxt = min(b + 1, T)
         blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += ((vertical[a: nxt - 1] * wt.planted[a: nxt - 1, :, None] ** 2)
                                                         .transpose(0, 2, 1) @ vertical[a + 1: nxt])
@@ -310,8 +326,9 @@ def _count(r: list[np.ndarray], wt: _Weights) -> int:
     """Number of residuals that are on (weight > 0; for the above term, points below the floor)."""
     shape, place, smooth = r[:3]
     n = shape.size + (place.size if wt.place.any() else 0) + smooth.size + 2 * np.count_nonzero(wt.planted)
-    if len(r) > 5:  # on floor and above
-        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[5])
+    n += np.count_nonzero(wt.height)
+    if len(r) > 6:  # on floor and above
+        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[6])
     return int(n + r[-1].size)
 
 
