@@ -9,7 +9,7 @@ from conftest import SAMPLES
 from refine.contacts import ContactSchedule
 from refine.floor import Floor, estimate_floor, fit_plane
 from refine.metrics import compute_metrics, load_truth
-from refine.metrics.accuracy import align, f1, joint_errors
+from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
 from refine.metrics.forces import force_metrics, implied_force
 from refine.metrics.plausibility import foot_metrics
 from refine.motion import Motion
@@ -87,6 +87,24 @@ def test_joint_errors_zero_on_truth_and_mm_on_offset():
     noisy[:, 0, 0] += 0.019  # 19 mm on one joint of 19: the alignment shifts all by 1 mm
     e = joint_errors(noisy, j, mask, feet)
     assert e["w_mpjpe_mm"] == pytest.approx((18 + 18 * 1) / 19, abs=0.05)
+
+
+def test_bone_errors_separate_one_scale_from_wrong_proportions():
+    j = np.load(SAMPLES / "walk_truth.npz")["joints"].astype(float)
+    assert bone_errors(j, j, CANONICAL_JOINTS)["bone_error_pct"] == pytest.approx(0, abs=1e-9)
+    bigger = bone_errors(1.1 * j, j, CANONICAL_JOINTS)  # a 10 % larger person: every bone, but no proportion
+    assert bigger["bone_error_pct"] == pytest.approx(10, abs=1e-6)
+    assert bigger["bone_scale"] == pytest.approx(1.1) and bigger["bone_error_sim_max_pct"] == pytest.approx(0, abs=1e-6)
+    long_shanks = j.copy()
+    for side in "lr":  # both shanks 10 % longer, each foot moved along
+        knee, ankle = CANONICAL_JOINTS.index(f"{side}_knee"), CANONICAL_JOINTS.index(f"{side}_ankle")
+        below = [CANONICAL_JOINTS.index(f"{side}_{n}") for n in ("ankle", "heel", "toe")]
+        long_shanks[:, below] += 0.1 * (j[:, [ankle]] - j[:, [knee]])
+    e = bone_errors(long_shanks, j, CANONICAL_JOINTS)
+    assert e["bone_scale"] == pytest.approx(1.0)  # the median bone is right
+    assert e["bone_errors_sim_pct"]["knee-ankle"] == pytest.approx(10, abs=1e-6)
+    assert e["bone_error_sim_max_pct"] == pytest.approx(10, abs=1e-6)
+    assert {k for k, v in e["bone_errors_sim_pct"].items() if abs(v) > 1e-6} == {"knee-ankle"}
 
 
 def test_f1():

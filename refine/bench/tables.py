@@ -1,5 +1,5 @@
 """The benchmark document: BENCHMARKS.md (header, per-group tables, timings, scaling, baseline, Rempe et al.
-2020 side by side, per-file appendix) and bench.json (the same numbers, per file too)."""
+2020 side by side, bone lengths, per-file appendix) and bench.json (the same numbers, per file too)."""
 
 from __future__ import annotations
 
@@ -162,6 +162,32 @@ def appendix(records: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def bone_section(records: list[dict[str, Any]]) -> list[str]:
+    """Per bone and group: |length error| after one common scale, % of the truth's, input -> kinematics (the
+    skeleton of every later stage), mean over files (worst file in brackets)."""
+    table: dict[str, dict[str, list[list[float]]]] = {}  # bone -> group -> [input errors, kinematics errors]
+    for r in records:
+        per_stage = [r["metrics"].get(s, {}).get("bone_errors_sim_pct") or {} for s in ("input", "kinematics")]
+        for bone in per_stage[1]:
+            cell = table.setdefault(bone, {}).setdefault(r["group"], [[], []])
+            for k, errors in enumerate(per_stage):
+                if errors.get(bone) is not None:
+                    cell[k].append(abs(errors[bone]))
+    if not table:
+        return []
+    groups = list(dict.fromkeys(g for cells in table.values() for g in cells))
+
+    def cell(values: list[float]) -> str:
+        return f"{fmt(sum(values) / len(values))} ({fmt(max(values))})" if values else "–"
+
+    rows = [[bone, *(" -> ".join(cell(v) for v in table[bone][g]) if g in table[bone] else "–" for g in groups)]
+            for bone in table]
+    return ["## Bone lengths", "", "Absolute length error per bone (left and right averaged), % of the truth's, "
+            "after one scale common to all bones (a monocular input fixes its size only up to a scale); the input's "
+            "median lengths -> the kinematic skeleton, which every later stage keeps. Mean over the group's files "
+            "(worst file in brackets).", "", *_table(["bone", *groups], rows), ""]
+
+
 def markdown(doc: dict[str, Any]) -> str:
     from .suite import DESCRIPTIONS
 
@@ -171,7 +197,7 @@ def markdown(doc: dict[str, Any]) -> str:
         lines += group_section(name, DESCRIPTIONS.get(name, name), g)
     lines += timing_section(doc["groups"]) + baseline_section(doc["groups"])
     lines += scaling_section(doc["scaling"], doc["scaling_trial"], doc["scaling_lengths"])
-    lines += rempe_section(doc["groups"])
+    lines += rempe_section(doc["groups"]) + bone_section(doc["files"])
     lines += appendix(doc["files"])
     return "\n".join(lines)
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..contacts import ContactSchedule
 from ..floor import Floor
 from ..motion import Motion
 from ..skeletons import CANONICAL_JOINTS, CONTACT_POINTS
-from .accuracy import f1, joint_errors, series_agreement
+from .accuracy import bone_errors, f1, joint_errors, series_agreement
 from .forces import GRAVITY_MPS2, force_metrics, implied_force
 from .plausibility import Thresholds, foot_metrics
 from .truth import Truth, load_truth
@@ -19,8 +21,9 @@ FEET_MASK = np.array([n in CONTACT_POINTS for n in CANONICAL_JOINTS])
 
 def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com: np.ndarray, mass: float,
                     forces: np.ndarray | None = None, truth: Truth | None = None,
-                    th: Thresholds | None = None) -> dict[str, float | int | str]:
-    """Every figure of DESIGN 3.4 for one motion, as a flat dict (NaN where undefined).
+                    th: Thresholds | None = None) -> dict[str, Any]:
+    """Every figure of DESIGN 3.4 for one motion, as a flat dict of numbers (NaN where undefined; with a truth,
+    also the per-bone dict ``bone_errors_sim_pct``).
 
     Float and skate use ``contacts`` (the stage's own labels, named in ``contact_labels``); with a
     truth that has contacts, ``*_truth_labels`` variants use the measured ones, and contact F1 is
@@ -28,7 +31,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
     """
     th = th or Thresholds()
     pts = motion.select(CONTACT_POINTS)
-    out: dict[str, float | int | str] = {"contact_labels": contacts.source, "fps": motion.fps,
+    out: dict[str, Any] = {"contact_labels": contacts.source, "fps": motion.fps,
                                          "frames": motion.n_frames}
     out.update(foot_metrics(pts, motion.fps, floor, contacts.feet, th))
     out.update(force_metrics(com, motion.fps, mass, contacts.flight, forces, contacts.labels, th.friction_mu,
@@ -39,6 +42,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
         raise ValueError(f"truth has {truth.joints.shape[0]} frames, the motion {motion.n_frames}")
     both = truth.present & motion.measured()
     out.update(joint_errors(motion.joints, truth.joints, both, FEET_MASK))
+    out.update(bone_errors(np.where(both[:, None], motion.joints, np.nan), truth.joints, CANONICAL_JOINTS))
     if truth.contact is not None:
         tc, ok = truth.contact, truth.contact_valid
         out["contact_f1_left"] = f1(contacts.feet[ok[:, 0], 0], tc[ok[:, 0], 0])

@@ -1,8 +1,12 @@
-"""Accuracy against ground truth: aligned joint errors, GRF agreement, contact F1."""
+"""Accuracy against ground truth: aligned joint errors, bone lengths, GRF agreement, contact F1."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+
+from ..body import estimate_bone_lengths
 
 
 def align(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
@@ -39,6 +43,28 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     if feet_idx.any():
         out["feet_error_mm"] = float(1000 * np.mean(np.linalg.norm(rigid[:, feet_idx] - t[:, feet_idx], axis=-1)))
     return out
+
+
+def bone_errors(pred: np.ndarray, truth: np.ndarray, names: Sequence[str]) -> dict[str, float | dict[str, float]]:
+    """Bone-length error against the truth, % of the truth's length: per bone, and its mean |.| and max |.|.
+
+    A bone's length is its median over frames, left and right averaged (:func:`estimate_bone_lengths`).
+    ``*_sim`` figures first divide every length by one common scale s, the median ratio pred / truth (reported
+    as ``bone_scale``): a monocular input fixes its size only up to such a scale, as the similarity-aligned
+    W-MPJPE allows. Bones the truth lacks are left out.
+    """
+    lp, lt = estimate_bone_lengths(pred, names), estimate_bone_lengths(truth, names)
+    # sided bones are left/right averaged: one entry each, named without the side ("hip-knee")
+    keys = [k for k in lt if "r_" not in k and np.isfinite(lt[k]) and lt[k] > 0 and np.isfinite(lp.get(k, np.nan))]
+    if not keys:
+        return {}
+    ratio = np.array([lp[k] / lt[k] for k in keys])
+    scale = float(np.median(ratio))
+    raw, sim = 100 * (ratio - 1), 100 * (ratio / scale - 1)
+    return {"bone_error_pct": float(np.mean(np.abs(raw))), "bone_error_max_pct": float(np.max(np.abs(raw))),
+            "bone_error_sim_pct": float(np.mean(np.abs(sim))), "bone_error_sim_max_pct": float(np.max(np.abs(sim))),
+            "bone_scale": scale,
+            "bone_errors_sim_pct": {k.replace("l_", ""): float(e) for k, e in zip(keys, sim, strict=True)}}
 
 
 def f1(pred: np.ndarray, truth: np.ndarray) -> float:
