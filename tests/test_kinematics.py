@@ -44,6 +44,18 @@ def test_planted_points_stay_within_5_mm_and_bones_are_constant():
     assert (fit.floor.height(x[:, FEET]) > -0.002).all()  # nothing below the floor
 
 
+def test_bone_lengths_of_a_noisy_input_are_those_of_the_clean_one():
+    clean, _ = synthetic_walk(60.0)
+    truth = Skeleton.from_joints(clean.joints)
+    y = _noisy(clean, sigma=0.015).joints  # 15 mm per axis, as monocular estimates
+    noisy = Skeleton.from_joints(y)
+    plain = np.median(np.linalg.norm(y[:, IDX["l_heel"]] - y[:, IDX["l_ankle"]], axis=1))
+    assert plain > 1.05 * truth.bone_length("l_ankle", "l_heel")  # what a plain median gives
+    for parent, child in CHAIN:
+        assert noisy.bone_length(parent, child) == pytest.approx(truth.bone_length(parent, child), rel=0.03)
+    assert noisy.hip_width == pytest.approx(truth.hip_width, rel=0.03)
+
+
 def test_clean_mocap_goes_in_nearly_unchanged():
     truth = np.load(SAMPLES / "walk_truth.npz")
     clean = refine.load(SAMPLES / "walk_truth.npz")

@@ -57,9 +57,22 @@ class Skeleton:
 
     @staticmethod
     def from_joints(joints: np.ndarray) -> Skeleton:
-        """Median bone lengths over frames, averaged over left and right (canonical joint order)."""
+        """Bone lengths from the distances d_t of each bone's joints over frames, noise removed, averaged over
+        left and right (canonical joint order).
+
+        Noise e (per-axis spread s) on a bone L u moves d = |L u + e| by e's component along u, spread s, and
+        lengthens it by |e_perp|^2 / 2L, s^2 / L on average: noise makes short bones long (15 mm of noise, a
+        6 cm heel bone +26 %). With m the median of d and s from its median absolute deviation,
+        m = L + s^2 / L gives L = (m + sqrt(m^2 - 4 s^2)) / 2 (m / 2 where the spread is too large for that).
+        A rigid bone measured cleanly has s ~ 0 and keeps its median.
+        """
         def med(a: str, b: str) -> float:
-            return float(np.median(np.linalg.norm(joints[:, IDX[a]] - joints[:, IDX[b]], axis=1)))
+            d = np.linalg.norm(joints[:, IDX[a]] - joints[:, IDX[b]], axis=1)
+            d = d[np.isfinite(d)]
+            m = float(np.median(d))
+            s = 1.4826 * float(np.median(np.abs(d - m)))  # the normal spread that has this median deviation
+            disc = m * m - 4 * s * s
+            return (m + np.sqrt(disc)) / 2 if disc > 0 else m / 2
 
         lengths: dict[str, list[float]] = {}
         for parent, child in CHAIN:
