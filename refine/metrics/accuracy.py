@@ -54,8 +54,9 @@ def bone_errors(pred: np.ndarray, truth: np.ndarray, names: Sequence[str]) -> di
     W-MPJPE allows. Bones the truth lacks are left out.
     """
     lp, lt = estimate_bone_lengths(pred, names), estimate_bone_lengths(truth, names)
-    # sided bones are left/right averaged: one entry each, named without the side ("hip-knee")
-    keys = [k for k in lt if "r_" not in k and np.isfinite(lt[k]) and lt[k] > 0 and np.isfinite(lp.get(k, np.nan))]
+    # sided bones are left/right averaged: one entry each (the left one's), named without the side ("hip-knee")
+    keys = [k for k in lt if not any(j.startswith("r_") for j in k.split("-"))
+            and np.isfinite(lt[k]) and lt[k] > 0 and np.isfinite(lp.get(k, np.nan))]
     if not keys:
         return {}
     ratio = np.array([lp[k] / lt[k] for k in keys])
@@ -64,7 +65,8 @@ def bone_errors(pred: np.ndarray, truth: np.ndarray, names: Sequence[str]) -> di
     return {"bone_error_pct": float(np.mean(np.abs(raw))), "bone_error_max_pct": float(np.max(np.abs(raw))),
             "bone_error_sim_pct": float(np.mean(np.abs(sim))), "bone_error_sim_max_pct": float(np.max(np.abs(sim))),
             "bone_scale": scale,
-            "bone_errors_sim_pct": {k.replace("l_", ""): float(e) for k, e in zip(keys, sim, strict=True)}}
+            "bone_errors_sim_pct": {"-".join(j.removeprefix("l_") for j in k.split("-")): float(e)
+                                    for k, e in zip(keys, sim, strict=True)}}
 
 
 def f1(pred: np.ndarray, truth: np.ndarray) -> float:
