@@ -8,13 +8,16 @@ from conftest import SAMPLES
 from synthetic import synthetic_walk
 
 import refine
+from refine.body import body_and_com
 from refine.contacts import ContactSchedule
 from refine.contacts.labels import split_heel_toe
+from refine.contacts.rule import lowpass
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
 from refine.kinematics.solve import N_Q, Terms, _bandwidth, _evaluate, _isotropic_gram, _Linearization, _Weights
 from refine.metrics.accuracy import joint_errors
+from refine.metrics.forces import implied_force
 
 FEET = np.array([n.endswith(("heel", "toe")) for n in IDX])
 
@@ -54,6 +57,26 @@ def test_bone_lengths_of_a_noisy_input_are_those_of_the_clean_one():
     for parent, child in CHAIN:
         assert noisy.bone_length(parent, child) == pytest.approx(truth.bone_length(parent, child), rel=0.03)
     assert noisy.hip_width == pytest.approx(truth.hip_width, rel=0.03)
+
+
+def test_height_term_keeps_the_vertical_motion_the_forces_come_from():
+    """Without it the vertical path is left to the acceleration prior over all joints and comes out flattened:
+    on this noisy walk (10 mm) the pelvis height error is 28 mm without, 16 mm with, and the vertical force the
+    body model's COM implies (both low-passed at 6 Hz) 49 % against 35 % body weight RMSE."""
+    clean, feet = synthetic_walk(60.0)
+    noisy, contacts = _noisy(clean), _schedule(clean, feet)
+
+    def vertical_force(m):
+        return implied_force(lowpass(body_and_com(m.joints, m.joint_names, 70.0)[1], 60.0, 6.0), 60.0, 70.0)[5:-5, 2]
+
+    truth = vertical_force(clean)
+    errors = {}
+    for weight in (0.0, 1.0):
+        fit = fit_kinematics(noisy, contacts, KinematicsConfig(height_weight=weight))
+        errors[weight] = (np.sqrt(np.mean((fit.motion["pelvis"][:, 2] - clean["pelvis"][:, 2]) ** 2)),
+                          np.sqrt(np.mean((vertical_force(fit.motion) - truth) ** 2)))
+    assert errors[1.0][0] < 0.75 * errors[0.0][0]
+    assert errors[1.0][1] < 0.85 * errors[0.0][1]
 
 
 def test_clean_mocap_goes_in_nearly_unchanged():
