@@ -15,7 +15,7 @@ from refine.dynamics.problem import Problem
 from refine.dynamics.reference import Reference
 from refine.dynamics.support import unsupported_flights
 from refine.dynamics.timing import refine_timing
-from refine.dynamics.windows import SEAM_FRAMES, solve_windows
+from refine.dynamics.windows import solve_windows
 from refine.errors import StageError
 from refine.floor import Floor
 from refine.kinematics import KinematicFit
@@ -135,7 +135,7 @@ def test_windows_stitch_into_one_motion_that_obeys_the_dynamics_and_matches_the_
     single, _ = solve_windows(ref, DynamicsConfig())
     # windows far shorter than the default 10 s (the sample lasts 2.5 s), with the default 1 s overlap
     stitched, problem = solve_windows(ref, DynamicsConfig(window_s=1.5, overlap_s=1.0))
-    starts = window_starts(ref.n_frames, problem.T, round(1.0 * ref.fps), SEAM_FRAMES)
+    starts = window_starts(ref.n_frames, problem.T, round(1.0 * ref.fps))
     assert stitched.success and stitched.report["windows"] == len(starts) > 2
     acc = com_acceleration(stitched.com, ref.fps)
     residual = ref.mass * (acc - ref.gravity) - stitched.forces.sum(axis=1)

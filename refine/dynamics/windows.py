@@ -13,14 +13,13 @@ import time
 
 import numpy as np
 
-from ..windowing import window_starts
+from ..windowing import SEAM_FRAMES, layout
 from .config import DynamicsConfig
 from .problem import Problem, Solution
 from .reference import Reference
 from .variables import N_Z
 
 log = logging.getLogger(__name__)
-SEAM_FRAMES = 2
 
 
 def solve_windows(ref: Reference, config: DynamicsConfig) -> tuple[Solution, Problem]:
@@ -28,8 +27,7 @@ def solve_windows(ref: Reference, config: DynamicsConfig) -> tuple[Solution, Pro
 
     A window that fails ends the loop: its solution (with IPOPT's status) is returned as is."""
     T = ref.n_frames
-    W = min(T, max(round(config.window_s * ref.fps), 4 * SEAM_FRAMES))
-    starts = window_starts(T, W, round(config.overlap_s * ref.fps), SEAM_FRAMES)
+    W, starts = layout(T, ref.fps, config.window_s, config.overlap_s)
     problem = Problem(ref.window(0, W), config)
     if len(starts) == 1:
         return problem.solve(ref.contacts), problem

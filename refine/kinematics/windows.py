@@ -12,21 +12,18 @@ import logging
 
 import numpy as np
 
-from ..windowing import window_starts
+from ..windowing import SEAM_FRAMES, layout
 from .skeleton import Skeleton
 from .solve import Terms, levenberg_marquardt
 
 log = logging.getLogger(__name__)
-SEAM_FRAMES = 2
 
 
 def solve_windows(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[np.ndarray, dict]:
     """:func:`levenberg_marquardt` over the whole sequence, in windows of ``terms.config.window_s`` when longer;
     the report sums iterations, cost and sizes over the windows and keeps the first status that is not
     "converged"."""
-    T, c = len(q0), terms.config
-    W = max(round(c.window_s * terms.fps), 4 * SEAM_FRAMES)
-    starts = window_starts(T, W, round(c.overlap_s * terms.fps), SEAM_FRAMES)
+    W, starts = layout(len(q0), terms.fps, terms.config.window_s, terms.config.overlap_s)
     if len(starts) == 1:
         return levenberg_marquardt(skel, q0, terms)
     q = q0.copy()
