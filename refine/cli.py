@@ -8,6 +8,7 @@ import json
 import logging
 import sys
 import textwrap
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -61,6 +62,10 @@ def _add_load_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fps", type=float, help="frames per second (needed when the file does not say)")
     g.add_argument("--up", help="which input axis points up: +x, -x, +y, -y, +z, -z (camera frames: -y)")
     g.add_argument("--units", help="input units: m, cm, mm, inch, cmu, or metres per unit (e.g. 0.001)")
+    g.add_argument("--global-path", choices=("keep", "drop"),
+                   help="the input's global path: keep it, or drop it and recover it from the foot contacts "
+                        "(default: dropped only when the feet never stop, as with an estimator's depth drift; "
+                        "pass drop for treadmill data in the lab frame)")
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -78,7 +83,8 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
 
     stages = tuple(s.strip() for s in args.stages.split(",") if s.strip()) if args.stages is not None else None
     return load_config(args.config, mass=args.mass, sex=args.sex, stages=stages,
-                       load={"skeleton": args.skeleton, "fps": args.fps, "up": args.up, "units": args.units},
+                       load={"skeleton": args.skeleton, "fps": args.fps, "up": args.up, "units": args.units,
+                             "global_path": args.global_path},
                        contacts={"method": args.contacts})
 
 
@@ -250,7 +256,8 @@ def _setup_logging(args: argparse.Namespace) -> None:
 def _load(args: argparse.Namespace, path: Path):
     from .io import load
 
-    return load(path, skeleton=args.skeleton, fps=args.fps, up=args.up, units=args.units)
+    return load(path, skeleton=args.skeleton, fps=args.fps, up=args.up, units=args.units,
+                global_path=args.global_path)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -263,8 +270,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     formats = parse_formats(args.export) if args.export else ()
     config = _run_config(args)
     truth = load_truth(args.truth) if args.truth else None
-    lc = config.load
-    motion = load(args.input, skeleton=lc.skeleton, fps=lc.fps, up=lc.up, units=lc.units, max_gap_s=lc.max_gap_s)
+    motion = load(args.input, **asdict(config.load))
     result = run(motion, config, truth)
     save(result, args.output)
     if formats:

@@ -52,6 +52,7 @@ class LoadConfig:
     up: str | None = None
     units: str | None = None
     max_gap_s: float = 0.25
+    global_path: str | None = None  # 'keep', 'drop'; None: dropped when its feet never stop (refine.inference)
 
 
 @dataclass(frozen=True)

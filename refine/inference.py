@@ -1,4 +1,5 @@
-"""Inferring what a file does not say: units, the up axis, and the input-to-world rotation.
+"""Inferring what a file does not say: units, the up axis, the input-to-world rotation, and whether
+its global path can be trusted.
 
 Units: body height estimated from leg segments (:func:`refine.motion.estimate_height`) must be a
 human height, ``MIN_HEIGHT_M``..``MAX_HEIGHT_M``, in exactly one candidate unit. Up: the signed axis
@@ -6,6 +7,12 @@ along which (upper body - feet) is largest, consistently over frames: the mean u
 be >= 0.5 along it and 1.5x any other axis, and 60 % of frames must point within 60 degrees of it
 (a cartwheel passes; a person lying down does not). Anything not confident is an
 :class:`InputError` that names the flag to pass.
+
+Path: on the ground a foot stops while it bears weight, so in the input's own frame the slower foot is at
+rest for a good part of any clip. :func:`still_foot_speed` is that foot's speed in its stillest frames; when
+it is above ``MAX_STILL_FOOT_SPEED`` the path is not the body's (an estimator's depth drift) and the loader
+drops it, as for root-relative input. A treadmill in the lab frame is not reliably caught this way (the swing
+foot stops for an instant as it turns); such input wants ``--global-path drop``.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import logging
 import numpy as np
 
 from .errors import InputError
+from .signal import lowpass
 from .skeletons import CANONICAL_JOINTS
 
 log = logging.getLogger(__name__)
@@ -28,6 +36,12 @@ UNITS: dict[str, float] = {
     "cmu": 0.0254 / 0.45,
 }
 MIN_HEIGHT_M, MAX_HEIGHT_M = 1.0, 2.4
+# Slowest-foot speed above which a global path is dropped, body heights per second (0.6 m/s at 1.7 m).
+# Measured on ../shared/data (world and cam inputs): <= 0.19 on every clean, mocap and noisy clip (running and
+# a dash included); 0.60 on forceplate_noisy/opencap_s4_walking1__world, whose stance heel moves at 2-3 m/s.
+MAX_STILL_FOOT_SPEED = 0.35
+STILL_QUANTILE = 0.05  # "stillest frames": the 5 % quantile over frames
+STILL_CUTOFF_HZ = 8.0  # low-pass of the foot points before differencing, so noise does not read as motion
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
@@ -116,3 +130,16 @@ def infer_up(joints: np.ndarray, present: np.ndarray) -> str:
     up = ("+" if sign > 0 else "-") + "xyz"[axis]
     log.info("up axis inferred: %s (%.0f%% of frames agree)", up, 100 * agree)
     return up
+
+
+def still_foot_speed(joints: np.ndarray, fps: float) -> float:
+    """Speed of the feet in their stillest frames, in the joints' units per second.
+
+    For each foot the slower of heel and toe per frame (positions low-passed at ``STILL_CUTOFF_HZ``), its
+    ``STILL_QUANTILE`` quantile over frames, and the smaller of the two feet. ``joints`` (T, 19, 3) canonical.
+    """
+    idx = [CANONICAL_JOINTS.index(n) for n in ("l_heel", "l_toe", "r_heel", "r_toe")]
+    pts = lowpass(joints[:, idx], fps, STILL_CUTOFF_HZ)
+    speed = np.linalg.norm(np.gradient(pts, axis=0), axis=-1) * fps  # (T, 4)
+    feet = np.stack([speed[:, :2].min(axis=1), speed[:, 2:].min(axis=1)], axis=1)
+    return float(np.min(np.nanquantile(feet, STILL_QUANTILE, axis=0)))

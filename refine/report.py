@@ -56,6 +56,16 @@ METRICS: dict[str, tuple[str, str, str | None]] = {
 }
 
 
+def _root_relative_fact(inp: dict) -> str:
+    """'False', 'True', or why the loader dropped the file's global path."""
+    path = inp.get("global_path") or {}
+    if path.get("kept", True):
+        return str(inp.get("root_relative"))
+    why = ("--global-path drop" if path.get("from") == "flag" else
+           f"its feet never stop: {path.get('still_foot_speed_heights_per_s', float('nan')):.2f} body heights/s")
+    return f"True (the file's global path was dropped, {why}; the path is recovered from the contacts)"
+
+
 def json_safe(value: Any) -> Any:
     """JSON-safe: numpy scalars to Python, NaN/inf to None."""
     if isinstance(value, dict):
@@ -251,7 +261,7 @@ def report_html(doc: dict[str, Any], result: Result) -> str:
              ("Units / up", f"{inp.get('units')} ({inp.get('units_from')}), {inp.get('up')} ({inp.get('up_from')})"),
              ("Skeleton", inp.get("skeleton")),
              ("Synthesized joints", ", ".join(inp.get("synthesized") or []) or "none"),
-             ("Root-relative", inp.get("root_relative")), ("Body height", f"{inp['body_height_m']:.2f} m"),
+             ("Root-relative", _root_relative_fact(inp)), ("Body height", f"{inp['body_height_m']:.2f} m"),
              ("Mass", f"{doc['mass_kg']:.1f} kg ({doc['mass_source']})"), ("Truth", doc.get("truth") or "none"),
              ("Stages", ", ".join(doc["config"]["stages"])), ("Contacts", doc["config"]["contacts"]["method"]),
              ("refine", f"{doc['refine_version']} (metrics schema {doc['schema_version']}), {doc['created']}")]

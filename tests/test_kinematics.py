@@ -11,13 +11,13 @@ import refine
 from refine.body import body_and_com
 from refine.contacts import ContactSchedule
 from refine.contacts.labels import split_heel_toe
-from refine.contacts.rule import lowpass
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
 from refine.kinematics.solve import N_Q, Terms, _bandwidth, _evaluate, _isotropic_gram, _Linearization, _Weights
 from refine.metrics.accuracy import joint_errors
 from refine.metrics.forces import implied_force
+from refine.signal import lowpass
 
 FEET = np.array([n.endswith(("heel", "toe")) for n in IDX])
 

@@ -168,6 +168,33 @@ def test_unknown_names_list_expected_and_suggest_skeleton():
         motion_from_raw(RawPose(joints, [f"j{i}" for i in range(19)], fps))
 
 
+def _walk_with_path_offset(offset: np.ndarray) -> RawPose:
+    """The walk sample with ``offset`` (T, 3) added to every joint."""
+    joints, fps = _walk_raw()
+    return RawPose(joints + offset[:, None], list(CANONICAL_JOINTS), fps, units="m", up="+z")
+
+
+def test_a_path_whose_feet_never_stop_is_dropped_unless_kept():
+    joints, fps = _walk_raw()
+    t = np.arange(len(joints)) / fps
+    still = np.zeros((len(t), 3))
+    walk = motion_from_raw(_walk_with_path_offset(still))
+    assert not walk.root_relative and walk.source["global_path"]["kept"]
+    assert walk.source["global_path"]["still_foot_speed_heights_per_s"] < 0.05
+    # an estimator's depth drift of 2 m/s: the stance feet slide with it, so the path is not the body's
+    drift = np.outer(t, [0.0, 2.0, 0.0])
+    dropped = motion_from_raw(_walk_with_path_offset(drift))
+    assert dropped.root_relative and not dropped.source["global_path"]["kept"]
+    np.testing.assert_allclose(dropped["pelvis"], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dropped.joints - dropped["pelvis"][:, None],
+                               walk.joints - walk["pelvis"][:, None], atol=1e-9)  # the body itself unchanged
+    kept = motion_from_raw(_walk_with_path_offset(drift), global_path="keep")
+    assert not kept.root_relative and kept.source["global_path"]["from"] == "flag"
+    assert motion_from_raw(_walk_with_path_offset(still), global_path="drop").root_relative
+    with pytest.raises(InputError, match="--global-path"):
+        motion_from_raw(_walk_with_path_offset(still), global_path="sometimes")
+
+
 def test_csv_and_json_round_trip(tmp_path):
     m = refine.load(WALK)
     for ext in ("csv", "json", "npz"):

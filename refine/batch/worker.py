@@ -55,9 +55,8 @@ def _test_hooks(task: Task) -> None:
 
 
 def _refine(task: Task, config: RunConfig) -> Record:
-    lc = config.load
     truth = load_truth(task.truth) if task.truth else None
-    motion = load(task.input, skeleton=lc.skeleton, fps=lc.fps, up=lc.up, units=lc.units, max_gap_s=lc.max_gap_s)
+    motion = load(task.input, **asdict(config.load))
     _test_hooks(task)
     result = run(motion, config, truth)
     save(result, task.outdir)

@@ -33,10 +33,8 @@ def run_case(case: Case, config: RunConfig) -> dict[str, Any]:
     """
     record: dict[str, Any] = {"group": case.group, "file": case.name, "input": str(case.input),
                               "truth": str(case.truth) if case.truth else None, "load": case.load}
-    lc = config.load
     try:
-        motion = load(case.input, **{"skeleton": lc.skeleton, "fps": lc.fps, "up": lc.up, "units": lc.units,
-                                     "max_gap_s": lc.max_gap_s, **case.load})
+        motion = load(case.input, **{**dataclasses.asdict(config.load), **case.load})
         truth = load_truth(case.truth) if case.truth else None
     except RefineError as exc:
         log.error("%s: cannot load: %s", case.input, exc)

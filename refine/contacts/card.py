@@ -82,9 +82,10 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
 - The two thresholds of the clean-mocap rule were calibrated once on all 8 force-plate trials, so each
   held-out fold's labels of the clean-mocap clips carry a little of its trial (2 numbers; the plate labels of
   the held-out trial itself are never trained on).
-- `forceplate_noisy/opencap_s4_walking1__world.npz` drifts 2.4 m sideways and floats 45 cm in 1.3 s (its
-  W-MPJPE is 410 mm against 53-94 mm for the other files): its stance heel moves at 2-3 m/s and 23 cm up and
-  down, and the model misses most of its stance.
+- `forceplate_noisy/opencap_s4_walking1__world.npz` drifts 2.4 m sideways and floats 45 cm in 1.3 s: its
+  stance heel moves at 2-3 m/s. The loader drops such a path (its feet never stop, `refine.inference`), so
+  the file is read and scored as root-relative input; training copies whose depth creep is near 1 m/s are
+  read the same way.
 - Root-relative drop jumps: without a global path (and with no vertical acceleration of the body) the drop
   off the box reads as stance; one drop-jump trial exists.
 - Parkour truth counts a foot on the 1 m vault box as contact and has frames of quiet standing labelled

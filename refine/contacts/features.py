@@ -38,8 +38,8 @@ from scipy.ndimage import maximum_filter1d, median_filter, minimum_filter1d, per
 from ..errors import InputError
 from ..floor import estimate_floor
 from ..motion import Motion
+from ..signal import lowpass
 from ..skeletons import CONTACT_POINTS
-from .rule import lowpass
 
 GRAVITY = 9.81
 MATE = (1, 0, 3, 2)  # heel <-> toe of the same foot

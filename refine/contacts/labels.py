@@ -14,8 +14,9 @@ import numpy as np
 
 from ..floor import Floor, estimate_floor
 from ..motion import Motion
+from ..signal import lowpass
 from ..skeletons import CONTACT_POINTS
-from .rule import lowpass, rule_contacts
+from .rule import rule_contacts
 
 # The clean-mocap rule's thresholds, calibrated against force plates (the 8 trials of forceplate/, clean joints,
 # at their own rate and resampled to 30 fps): mean foot-level F1 0.970 (running 0.93), where the rule the

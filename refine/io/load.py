@@ -7,6 +7,7 @@ The one path every reader's output takes (DESIGN 2)::
             --units--> metres (file, flag, or inferred from body height)
             --axes---> +Z up (file, flag, or inferred), recorded in world_from_input
             --synth--> absent joints from the default posture, flagged
+            --path---> a global path whose feet never stop is dropped (root-relative from here on)
 """
 
 from __future__ import annotations
@@ -18,7 +19,16 @@ import numpy as np
 
 from ..errors import InputError
 from ..gaps import repair_gaps
-from ..inference import check_height, infer_units, infer_up, normalize_up, rotation_to_z_up, unit_scale
+from ..inference import (
+    MAX_STILL_FOOT_SPEED,
+    check_height,
+    infer_units,
+    infer_up,
+    normalize_up,
+    rotation_to_z_up,
+    still_foot_speed,
+    unit_scale,
+)
 from ..motion import MIN_FRAMES, Motion, estimate_height
 from ..skeletons import CANONICAL_JOINTS, Source, get_preset, resolve_names
 from ..synthesis import synthesize_missing
@@ -26,6 +36,7 @@ from .base import RawPose, read_raw
 
 log = logging.getLogger(__name__)
 PRESET_BY_COUNT = {33: "mediapipe33", 24: "smpl24", 25: "body25", 19: "evalpack19"}
+GLOBAL_PATH = ("keep", "drop")  # --global-path; None: dropped when the feet never stop (refine.inference)
 
 
 def _sources(raw: RawPose, skeleton: str | None, path: Path) -> tuple[dict[str, Source], str]:
@@ -79,7 +90,7 @@ def _image_joints(raw: RawPose, sources: dict[str, Source]) -> np.ndarray | None
 
 def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: str | None = None,
                     fps: float | None = None, up: str | None = None, units: str | float | None = None,
-                    max_gap_s: float = 0.25) -> Motion:
+                    max_gap_s: float = 0.25, global_path: str | None = None) -> Motion:
     """Make a Motion from what a reader returned; flags override what the file says."""
     path = Path(path)
     j = raw.joints
@@ -141,6 +152,8 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     provenance["synthesized"] = [n for n, s in zip(CANONICAL_JOINTS, synthesized, strict=True) if s]
     pelvis = joints[:, CANONICAL_JOINTS.index("pelvis")]
     root_relative = bool(np.all(np.ptp(pelvis, axis=0) < 1e-3))
+    if not root_relative and _drop_path(joints, float(fps), global_path, provenance):
+        joints, root_relative = joints - pelvis[:, None], True
     world_from_input = np.eye(4)
     world_from_input[:3, :3] = R
     extras = dict(raw.extras)
@@ -155,12 +168,30 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     return motion
 
 
+def _drop_path(joints: np.ndarray, fps: float, global_path: str | None, provenance: dict) -> bool:
+    """Whether to drop the global path: on request, or (``global_path`` None) when the slowest foot moves
+    faster than ``MAX_STILL_FOOT_SPEED`` body heights per second; recorded in ``provenance['global_path']``."""
+    if global_path is not None and global_path not in GLOBAL_PATH:
+        raise InputError(f"--global-path must be one of {', '.join(GLOBAL_PATH)}, got {global_path!r}")
+    speed = still_foot_speed(joints, fps) / estimate_height(joints, CANONICAL_JOINTS)
+    drop = global_path == "drop" or (global_path is None and speed > MAX_STILL_FOOT_SPEED)
+    provenance["global_path"] = {"kept": not drop, "from": "flag" if global_path else "inferred",
+                                 "still_foot_speed_heights_per_s": round(speed, 4)}
+    if drop and global_path is None:
+        log.warning("the input's global path is implausible: its feet never stop (slowest foot %.2f body heights/s, "
+                    "limit %.2f: an estimator's depth drift?). It is dropped and "
+                    "recovered from the foot contacts, as for root-relative input; pass --global-path keep to keep it",
+                    speed, MAX_STILL_FOOT_SPEED)
+    return drop
+
+
 def load(path: str | Path, skeleton: str | None = None, fps: float | None = None, up: str | None = None,
-         units: str | float | None = None, max_gap_s: float = 0.25) -> Motion:
+         units: str | float | None = None, max_gap_s: float = 0.25, global_path: str | None = None) -> Motion:
     """Read a pose file (any registered format) into a Motion in metres, +Z up, canonical names.
 
     Parameters override what the file says; what neither says is inferred (see refine.inference)
-    or is an InputError naming the flag to pass.
+    or is an InputError naming the flag to pass. ``global_path``: 'keep', 'drop', or None to drop it
+    only when its feet never stop (the Motion is then root-relative: the later stages recover a path).
     """
     return motion_from_raw(read_raw(path), path, skeleton=skeleton, fps=fps, up=up, units=units,
-                           max_gap_s=max_gap_s)
+                           max_gap_s=max_gap_s, global_path=global_path)

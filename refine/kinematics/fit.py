@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..body import body_and_com
-from ..contacts.rule import lowpass
 from ..contacts.schedule import ContactSchedule
 from ..floor import Floor, fit_plane
 from ..motion import Motion
+from ..signal import lowpass
 from .skeleton import IDX, Skeleton
 from .solve import FOOT, KinematicsConfig, Terms
 from .windows import solve_windows
