@@ -118,8 +118,10 @@ def test_features_are_finite_and_fps_free():
 
 @pytest.mark.parametrize("trial", ["hamner_subject02_running", "rajagopal_walk", "opencap_s4_DJ1"])
 def test_clean_mocap_rule_agrees_with_force_plates(trial):
-    """The rule that labels the clean-mocap training clips, checked on clean joints against force plates."""
+    """The rule that labels the clean-mocap training clips, checked on clean joints against force plates:
+    overlap, and the timing of touch-downs and lift-offs (a fixed 1 m/s speed limit put the running ones late)."""
     from refine.contacts.labels import rule_feet
+    from refine.contacts.train import onset_errors
     from refine.metrics import load_truth
 
     path = shared_path("forceplate", f"{trial}.npz")
@@ -128,3 +130,5 @@ def test_clean_mocap_rule_agrees_with_force_plates(trial):
     valid = truth.contact_valid
     scores = [f1(feet[valid[:, k], k], truth.contact[valid[:, k], k].astype(bool)) for k in range(2)]
     assert min(scores) >= 0.9
+    errors = np.array(onset_errors(feet, truth.contact.astype(bool), valid))
+    assert np.mean(errors <= 1) >= 0.8  # the fixed 1 m/s limit: 62 % on the running trial

@@ -54,9 +54,10 @@ Reproduce: `refine train-contacts --data ../shared/data --evaluate` (determinist
   descends were pinned to the floor by the kinematic stage, costing 2-20 mm of W-MPJPE downstream).
 - `mocap_clean/` (12 clips: walk, run, dash, kick, hop, backflip, cartwheel, spinkick): contact by the rule
   `rule_feet` of `refine/contacts/labels.py` (heel or toe within 4 cm of the clip's lowest foot heights and
-  slower than 1 m/s, positions low-passed at 6 Hz), split the same way. Its two thresholds were calibrated on
-  the clean joints of the 8 force-plate trials (mean foot-level F1 0.970 against the plates, running 0.93);
-  the rule the files carry (5 cm, 0.3 m/s) halves the stances of a run (F1 0.55 on the running trial).
+  slower than max(1 m/s, 0.7 x the pelvis speed), positions low-passed at 6 Hz), split the same way. Its
+  three thresholds were calibrated on the clean joints of the 8 force-plate trials (mean foot-level F1 0.978
+  against the plates, running 0.98; median onset/offset error 0 frames, 87 % within 1 frame); the rule the
+  files carry (5 cm, 0.3 m/s) halves the stances of a run (F1 0.55 on the running trial).
 - Each clip at its own rate and resampled to 30 fps, under 3 noise seeds in each of the frames world, cam
   and rootrel, made by `refine/noise.py` (DESIGN 6: white 15 mm, smooth 20 mm at 2 Hz, drift 8 cm along a
   camera ray, bone scale x0.93-1.07, floating offset and floor tilt in world; plus a steady depth creep of
@@ -79,8 +80,8 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
   <= 1 frame; MediaPipe mean >= 0.85): forceplate_noisy mean {loto['mean_f1']:.3f}, \
 {sum(r['f1'] < 0.8 for r in loto['rows'])} file(s) below 0.80, median onset error \
 {loto['onset_error_median_frames']:.1f} frames; MediaPipe mean {mp['mean_f1']:.3f}.
-- The two thresholds of the clean-mocap rule were calibrated once on all 8 force-plate trials, so each
-  held-out fold's labels of the clean-mocap clips carry a little of its trial (2 numbers; the plate labels of
+- The three thresholds of the clean-mocap rule were calibrated once on all 8 force-plate trials, so each
+  held-out fold's labels of the clean-mocap clips carry a little of its trial (3 numbers; the plate labels of
   the held-out trial itself are never trained on).
 - `forceplate_noisy/opencap_s4_walking1__world.npz` drifts 2.4 m sideways and floats 45 cm in 1.3 s: its
   stance heel moves at 2-3 m/s. The loader drops such a path (its feet never stop, `refine.inference`), so

@@ -20,6 +20,9 @@ Signals per point p (positions low-passed at ``cutoff_hz``, zero lag):
            of the velocity of the lowest point: ~0 for a planted foot in world input (ground still),
            in root-relative input (ground moves at minus the body's speed) and under depth creep
 - h_mate:  the other point of the same foot (heel <-> toe), h_low
+- dv_rel:  dv_ground / (body speed over the ground + 0.5 L/s), body speed |v_pelvis - ground velocity|: a
+           foot lands at a speed that grows with the body's (a running foot is still decelerating on the
+           floor), so this ratio carries what walking teaches over to running
 
 Each signal is expanded in soft bins (Gaussian radial basis over a fixed range), so the linear
 model can draw non-linear boundaries, and sampled at time offsets (``offsets_s``) for context;
@@ -71,6 +74,7 @@ BIN_RANGES: dict[str, tuple[float, float]] = {
     "log_dv_other": (np.log(0.02), np.log(6.0)),
     "log_dv_ground": (np.log(0.02), np.log(6.0)),
     "h_mate": (0.0, 0.35),
+    "log_dv_rel": (np.log(0.02), np.log(4.0)),
 }
 
 
@@ -119,6 +123,7 @@ def point_signals(motion: Motion, config: FeatureConfig = FeatureConfig()) -> di
     dv_ground = np.linalg.norm(vel[..., :2] - ground[:, None], axis=-1)
     pelvis = lowpass(motion["pelvis"], fps, config.body_cutoff_hz)
     a_body = np.gradient(np.gradient(pelvis[:, 2], axis=0), axis=0) * fps**2 / GRAVITY
+    body = np.linalg.norm(np.gradient(pelvis[:, :2] / L, axis=0) * fps - ground, axis=1)  # L/s over the ground
     return {
         "a_body_z": np.repeat(a_body[:, None], 4, axis=1),
         "h_plane": h_plane,
@@ -129,6 +134,7 @@ def point_signals(motion: Motion, config: FeatureConfig = FeatureConfig()) -> di
         "log_dv_other": np.log(dv_other + 0.02),
         "log_dv_ground": np.log(dv_ground + 0.02),
         "h_mate": h_low[:, list(MATE)],
+        "log_dv_rel": np.log(dv_ground / (body[:, None] + 0.5) + 0.02),
     }
 
 

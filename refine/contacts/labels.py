@@ -19,20 +19,25 @@ from ..skeletons import CONTACT_POINTS
 from .rule import rule_contacts
 
 # The clean-mocap rule's thresholds, calibrated against force plates (the 8 trials of forceplate/, clean joints,
-# at their own rate and resampled to 30 fps): mean foot-level F1 0.970 (running 0.93), where the rule the
-# mocap_clean files carry (5 cm, 0.3 m/s) scores 0.897 (running 0.55: it halves the stances of a run).
+# at their own rate): mean foot-level F1 0.978 (running 0.98), median |onset/offset error| 0 frames, 87 % within
+# 1 frame. The rule the mocap_clean files carry (5 cm, 0.3 m/s) scores 0.897 (running 0.55: it halves the stances
+# of a run); a fixed 1 m/s limit scored 0.971 but put running touch-downs 2 frames late (60 fps), because a foot
+# that lands at running speed is still decelerating on the floor: hence the limit that grows with body speed.
 RULE_MAX_HEIGHT_M = 0.04
 RULE_MAX_SPEED_MPS = 1.0
+RULE_SPEED_PER_BODY_SPEED = 0.7
 RULE_CUTOFF_HZ = 6.0
 
 
 def rule_feet(motion: Motion) -> np.ndarray:
     """Foot labels (T, 2) [left, right] of clean mocap (+Z up): the heuristic rule of :mod:`refine.contacts.rule`
-    with the calibrated thresholds, its floor level at the clip's lowest foot heights (2nd percentile, on the
-    rule's low-passed positions); a foot touches the floor while its heel or toe does."""
+    with the calibrated thresholds (speed limit max(1 m/s, 0.7 x pelvis speed)), its floor level at the clip's
+    lowest foot heights (2nd percentile, on the rule's low-passed positions); a foot touches the floor while its
+    heel or toe does."""
     z = np.percentile(lowpass(motion.select(CONTACT_POINTS), motion.fps, RULE_CUTOFF_HZ)[..., 2], 2)
     floor = Floor(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, z]), "2nd percentile of the foot heights")
-    down = rule_contacts(motion, floor, RULE_MAX_HEIGHT_M, RULE_MAX_SPEED_MPS, RULE_CUTOFF_HZ).labels
+    down = rule_contacts(motion, floor, RULE_MAX_HEIGHT_M, RULE_MAX_SPEED_MPS, RULE_CUTOFF_HZ,
+                         RULE_SPEED_PER_BODY_SPEED).labels
     return np.stack([down[:, 0] | down[:, 1], down[:, 2] | down[:, 3]], axis=1)
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import RefineError
 from ..io.atomic import write_text_atomic
 from ..motion import Motion
 from ..resources import model_file
@@ -65,6 +66,11 @@ class ContactModel:
         keys = [motion_key(p, motion, self.weights) for p in range(4)]
         use_image = keys[0].endswith("+image")
         X = contact_features(motion, self.features, use_image) if X is None else X
+        n_weights = len(self.weights[keys[0]]["w"])
+        if X.shape[-1] != n_weights:
+            raise RefineError(f"the contact model ({keys[0]}) has {n_weights} weights but this version of refine "
+                              f"computes {X.shape[-1]} features: the model file is from another version; retrain it "
+                              f"(refine train-contacts) or reinstall refine")
         return np.stack([X[:, p] @ self.weights[keys[p]]["w"] for p in range(4)], axis=1)
 
     def predict(self, motion: Motion) -> ContactSchedule:
