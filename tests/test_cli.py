@@ -116,6 +116,16 @@ def test_metrics_of_a_result_file_uses_its_contacts(tmp_path, capsys):
     assert doc["metrics"]["contact_labels"].startswith("result.npz")
 
 
+def test_global_path_flag_reaches_the_loader_and_the_report(tmp_path):
+    out = tmp_path / "rr"
+    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(out), "-q", "--stages", "contacts,kinematics",
+                 "--global-path", "drop"]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    path = doc["input"]["global_path"]
+    assert doc["input"]["root_relative"] and not path["kept"] and path["from"] == "flag"
+    assert "global path was dropped, --global-path drop" in (out / "report.html").read_text()
+
+
 def test_convert_and_inspect(tmp_path, capsys):
     dst = tmp_path / "walk.csv"
     assert main(["convert", str(SAMPLES / "walk_noisy_cam.npz"), "-o", str(dst)]) == 0
