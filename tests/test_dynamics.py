@@ -20,7 +20,7 @@ from refine.errors import StageError
 from refine.floor import Floor
 from refine.kinematics import KinematicFit
 from refine.kinematics.skeleton import Skeleton
-from refine.metrics.forces import com_acceleration
+from refine.signal import com_acceleration
 from refine.windowing import window_starts
 
 FPS = 100.0
@@ -91,8 +91,6 @@ def _hop(late: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
 EXACT = DynamicsConfig(jerk_sigma_mps3=2000.0, smooth_touchdown=False, timing_rounds=3)
 
 
-@pytest.mark.xfail(strict=True, reason="the timing loop's evidence is biased by the smoothness priors: offered "
-                   "flight frames get load too (issue 5 closing note)")
 def test_the_timing_loop_restores_a_late_touch_down_and_leaves_correct_boundaries_alone():
     path, labels, touch = _hop(late=1)
     truth = _hop(late=0)[1]
@@ -100,6 +98,13 @@ def test_the_timing_loop_restores_a_late_touch_down_and_leaves_correct_boundarie
     fixed, _ = refine_timing(problem, problem.solve(labels), EXACT)
     assert fixed.contacts[touch].all(), "the touch-down frame did not rejoin the stance"
     np.testing.assert_array_equal(fixed.contacts, truth)
+
+
+def test_the_timing_loop_leaves_a_correct_schedule_alone():
+    path, labels, _ = _hop(late=0)
+    problem = Problem(_reference(path, labels), EXACT)
+    fixed, moves = refine_timing(problem, problem.solve(labels), EXACT)
+    assert moves == [] and np.array_equal(fixed.contacts, labels)
 
 
 @pytest.fixture(scope="module")

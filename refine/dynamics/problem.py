@@ -24,7 +24,7 @@ from .assembly import Derivatives
 from .config import DynamicsConfig
 from .constraints import CONSTRAINTS
 from .costs import COSTS
-from .reference import GRAVITY_MPS2, POINTS_K, Reference
+from .reference import POINTS_K, Reference
 from .variables import bounds, pack, unpack
 
 log = logging.getLogger(__name__)
@@ -85,8 +85,7 @@ class Problem:
         """The kinematic trajectories, no extra rotation, and the normal force the kinematic COM's
         acceleration asks for, m (c''_k - g) . n, shared by the standing points."""
         T = self.T
-        acc = np.gradient(np.gradient(ref.com, axis=0), axis=0) * ref.fps**2
-        need = np.clip(((acc - ref.gravity) @ ref.frame[:, 2]) / GRAVITY_MPS2, 0.0, self.config.max_force_bw)
+        need = np.clip(ref.support_demand_bw(), 0.0, self.config.max_force_bw)
         n_on = np.maximum(contacts.sum(axis=1, keepdims=True), 1)
         pts = params[POINTS_K].T.reshape(T, 4, 3)
         return pack(ref.com, ref.angmom, np.zeros((T, 3)), contacts * need[:, None] / n_on, pts)

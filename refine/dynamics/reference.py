@@ -17,6 +17,7 @@ from ..contacts.schedule import ContactSchedule
 from ..floor import Floor
 from ..metrics.forces import GRAVITY_MPS2
 from ..motion import Motion
+from ..signal import com_acceleration
 from ..skeletons import CONTACT_POINTS
 
 N_PARAMS = 43
@@ -69,6 +70,11 @@ class Reference:
     @property
     def gravity(self) -> np.ndarray:
         return -GRAVITY_MPS2 * self.floor.normal / np.linalg.norm(self.floor.normal)
+
+    def support_demand_bw(self) -> np.ndarray:
+        """(T,) normal support the kinematic COM asks for, m (c''_k - g) . n / (m g) in body weights (central
+        second differences, as the output's residual is measured; not clipped): ~0 in flight, ~1 standing."""
+        return ((com_acceleration(self.com, self.fps) - self.gravity) @ self.frame[:, 2]) / GRAVITY_MPS2
 
     def window(self, start: int, stop: int) -> Reference:
         """Frames [start, stop) with the same constants (fps, mass, floor, reach, heel-toe, body)."""

@@ -2,8 +2,11 @@
 
 Each round offers the dynamics every swing frame next to a stance (where the kinematic point is
 near the floor) and re-solves with them allowed to carry force; an offered frame joins the stance
-when its point then carries more than ``timing_demand_bw`` (the motion needs support there), and a
-stance edge frame whose point and inner neighbour carry less than ``timing_release_bw`` leaves it.
+when its point then carries more than ``timing_demand_bw`` and the kinematic COM itself asks for that
+much support there (m (c''_k - g) . n, :meth:`Reference.support_demand_bw`): the smoothness priors
+(force rate, COM jerk) load any offered frame a little, a true flight frame included, but only a
+frame the body is pushed in has the COM accelerate against gravity. A stance edge frame whose point
+and inner neighbour carry less than ``timing_release_bw`` leaves it.
 A boundary moves by at most one frame from where the classifier put it (its timing is good to a
 frame or two; this is local repair, not a detector). The same compiled problem re-solves from the
 previous solution; the round's moves are kept only when that final re-solve succeeds.
@@ -65,12 +68,13 @@ def refine_timing(problem: Problem, sol: Solution, config: DynamicsConfig) -> tu
     ref = problem.ref
     may_grow &= (ref.points - ref.floor.point) @ ref.floor.normal < config.contact_height_m
     moved = np.zeros_like(c0)
+    demanded = ref.support_demand_bw() > config.timing_demand_bw
     for k in range(config.timing_rounds):
         offer = may_grow & ~moved & ~sol.contacts
         trial = problem.solve(sol.contacts | offer, warm=sol) if offer.any() else sol
         if not trial.success:
             break
-        grow = offer & (trial.forces_bw[..., 2] > config.timing_demand_bw)
+        grow = offer & (trial.forces_bw[..., 2] > config.timing_demand_bw) & demanded[:, None]
         release = _releases(sol, config) & may_release & ~moved
         if not (grow.any() or release.any()):
             break

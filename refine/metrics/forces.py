@@ -4,16 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..signal import com_acceleration
+
 GRAVITY_MPS2 = 9.81
 Z_UP = np.array([0.0, 0.0, 1.0])
-
-
-def com_acceleration(com: np.ndarray, fps: float) -> np.ndarray:
-    """Second central difference c'' (T, 3); the two end frames copy their neighbours."""
-    acc = np.empty_like(com)
-    acc[1:-1] = (com[2:] - 2 * com[1:-1] + com[:-2]) * fps**2
-    acc[0], acc[-1] = acc[1], acc[-2]
-    return acc
 
 
 def implied_force(com: np.ndarray, fps: float, mass: float, up: np.ndarray = Z_UP) -> np.ndarray:
