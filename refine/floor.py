@@ -22,6 +22,11 @@ class Floor:
         """Signed height above the floor of points (..., 3)."""
         return (np.asarray(points) - self.point) @ self.normal
 
+    def speed_along(self, points: np.ndarray, fps: float) -> np.ndarray:
+        """Speed parallel to the floor, |v - (v . n) n|, central differences along axis 0: (T, ..., 3) -> (T, ...)."""
+        v = np.gradient(np.asarray(points), axis=0) * fps
+        return np.linalg.norm(v - (v @ self.normal)[..., None] * self.normal, axis=-1)
+
     def tilt_deg(self) -> float:
         return float(np.degrees(np.arccos(np.clip(self.normal[2], -1.0, 1.0))))
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import InputError
 from .signal import lowpass
-from .skeletons import CANONICAL_JOINTS
+from .skeletons import CANONICAL_JOINTS, CONTACT_POINTS
 
 log = logging.getLogger(__name__)
 
@@ -138,8 +138,7 @@ def still_foot_speed(joints: np.ndarray, fps: float) -> float:
     For each foot the slower of heel and toe per frame (positions low-passed at ``STILL_CUTOFF_HZ``), its
     ``STILL_QUANTILE`` quantile over frames, and the smaller of the two feet. ``joints`` (T, 19, 3) canonical.
     """
-    idx = [CANONICAL_JOINTS.index(n) for n in ("l_heel", "l_toe", "r_heel", "r_toe")]
-    pts = lowpass(joints[:, idx], fps, STILL_CUTOFF_HZ)
+    pts = lowpass(joints[:, [CANONICAL_JOINTS.index(n) for n in CONTACT_POINTS]], fps, STILL_CUTOFF_HZ)
     speed = np.linalg.norm(np.gradient(pts, axis=0), axis=-1) * fps  # (T, 4)
     feet = np.stack([speed[:, :2].min(axis=1), speed[:, 2:].min(axis=1)], axis=1)
     return float(np.min(np.nanquantile(feet, STILL_QUANTILE, axis=0)))

@@ -14,7 +14,6 @@ from . import __version__, plots
 from .metrics import Truth
 from .metrics.accuracy import align
 from .metrics.forces import GRAVITY_MPS2, implied_force
-from .metrics.plausibility import horizontal_speed
 from .motion import Motion
 from .skeletons import CONTACT_POINTS
 
@@ -184,7 +183,7 @@ def report_figures(result: Result) -> list[tuple[str, str]]:
         return _lowest_per_foot(out.floor.height(out.motion.select(CONTACT_POINTS)))
 
     def speeds(out: StageOutput) -> np.ndarray:
-        return _lowest_per_foot(horizontal_speed(out.motion.select(CONTACT_POINTS), fps, out.floor))
+        return _lowest_per_foot(out.floor.speed_along(out.motion.select(CONTACT_POINTS), fps))
 
     figures += [
         (plots.foot_height_plot(time, heights(before), heights(after), stance, th.float_m, th.penetration_m),

@@ -20,20 +20,15 @@ from ..skeletons import CONTACT_POINTS
 from .schedule import ContactSchedule
 
 
-def _horizontal_speed(x: np.ndarray, fps: float, normal: np.ndarray) -> np.ndarray:
-    v = np.gradient(x, axis=0) * fps
-    return np.linalg.norm(v - (v @ normal)[..., None] * normal, axis=-1)
-
-
 def rule_contacts(motion: Motion, floor: Floor, max_height: float = 0.05, max_speed: float = 0.3,
                   cutoff_hz: float = 6.0, speed_per_body_speed: float = 0.0) -> ContactSchedule:
     pts = lowpass(motion.select(CONTACT_POINTS), motion.fps, cutoff_hz)
     h = floor.height(pts)
-    speed = _horizontal_speed(pts, motion.fps, floor.normal)
+    speed = floor.speed_along(pts, motion.fps)
     limit = np.full((len(pts), 1), max_speed)
     what = f"speed < {max_speed} m/s"
     if speed_per_body_speed > 0:
-        body = _horizontal_speed(lowpass(motion["pelvis"], motion.fps, 2.0), motion.fps, floor.normal)
+        body = floor.speed_along(lowpass(motion["pelvis"], motion.fps, 2.0), motion.fps)
         limit = np.maximum(limit, speed_per_body_speed * body[:, None])
         what = f"speed < max({max_speed} m/s, {speed_per_body_speed} x pelvis speed)"
     labels = (h < max_height) & (speed < limit)

@@ -20,11 +20,6 @@ class Thresholds:
     friction_mu: float = 0.7
 
 
-def horizontal_speed(points: np.ndarray, fps: float, floor: Floor) -> np.ndarray:
-    """|v - (v.n) n| per point-frame, central differences; points (T, P, 3) -> (T, P)."""
-    v = np.gradient(points, axis=0) * fps
-    return np.linalg.norm(v - (v @ floor.normal)[..., None] * floor.normal, axis=-1)
-
 
 def foot_metrics(points: np.ndarray, fps: float, floor: Floor, feet_contact: np.ndarray,
                  th: Thresholds | None = None) -> dict[str, float]:
@@ -38,7 +33,7 @@ def foot_metrics(points: np.ndarray, fps: float, floor: Floor, feet_contact: np.
     """
     th = th or Thresholds()
     h = floor.height(points)
-    speed = horizontal_speed(points, fps, floor)
+    speed = floor.speed_along(points, fps)
     by_foot_h = np.stack([h[:, :2].min(axis=1), h[:, 2:].min(axis=1)], axis=1)
     by_foot_v = np.stack([speed[:, :2].min(axis=1), speed[:, 2:].min(axis=1)], axis=1)
     n_contact = int(feet_contact.sum())
