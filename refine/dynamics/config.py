@@ -26,8 +26,8 @@ class DynamicsConfig:
     force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
     mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
     max_force_bw : upper bound of each point's normal force, body weights.
-    timing_rounds : contact-timing refinement rounds (0 = off, the default: its evidence is still biased
-        by the smoothness priors, which lend load to any offered flight frame).
+    timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
+        second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).
     timing_demand_bw : an offered swing frame next to a stance joins it when its point then carries
         more than this (body weights); a stance edge frame carrying less than ``timing_release_bw``
         (and its inner neighbour too) leaves it (see :mod:`refine.dynamics.timing`).

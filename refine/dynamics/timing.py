@@ -11,9 +11,11 @@ A boundary moves by at most one frame from where the classifier put it (its timi
 frame or two; this is local repair, not a detector). The same compiled problem re-solves from the
 previous solution; the round's moves are kept only when that final re-solve succeeds.
 
-Status: off by default (``timing_rounds = 0``). The smoothness priors (force rate, COM jerk) make any
-offered flight frame carry some load, so true and spurious extensions look alike; on exact data
-the loop restores a late touch-down but also extends a correct take-off (tests/test_dynamics.py).
+Status: off by default (``timing_rounds = 0``). On exact motion it restores a late touch-down and
+leaves correct boundaries alone (tests/test_dynamics.py). On the 32 force-plate files (clean and noisy,
+3 rounds) it lowered the noisy total vertical GRF RMSE from 28.3 to 27.6 % body weight but not the
+per-foot one (24.4 -> 24.5) and raised the dynamics skate from 0.40 to 0.99 % (8.3 % on one drop jump):
+the second difference of an estimated COM is too noisy for the demand test, which noise alone passes.
 """
 
 from __future__ import annotations
