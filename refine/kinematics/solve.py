@@ -241,7 +241,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         weights.append(wt.floor**2 + wt.above**2 * (h < 0))
     R, W = np.concatenate(rows, axis=1), np.concatenate(weights, axis=1)
     heights = wt.height.any()  # the heights: rank one along n per joint, on all unknowns
-    lift_of = lever[:, GROUP]  # (J, N_Q): d x_tj / du per unknown's lever column
+    lift_of, up = lever[:, GROUP], _up(terms)  # (J, N_Q): d x_tj / du per unknown's lever column
     row = np.zeros((CHUNK, N_Q, N_Q + kd))  # columns past 3 N_Q stay zero
     for a in range(0, T, CHUNK):
         b = min(a + CHUNK, T)
@@ -250,7 +250,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : 3 * N_Q])
         blk[:, :LEGS, :LEGS] += (R[a:b] * W[a:b, :, None]).transpose(0, 2, 1) @ R[a:b]
         if heights:
-            lift = lift_of * (bases[a:b] @ _up(terms))[:, None]  # (frames, J, N_Q): d(n . x_tj)/de
+            lift = lift_of * (bases[a:b] @ up)[:, None]  # (frames, J, N_Q): d(n . x_tj)/de
             blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
         nxt = min(b + 1, T)
         blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += ((vertical[a: nxt - 1] * wt.planted[a: nxt - 1, :, None] ** 2)

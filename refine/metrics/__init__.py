@@ -31,8 +31,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
     """
     th = th or Thresholds()
     pts = motion.select(CONTACT_POINTS)
-    out: dict[str, Any] = {"contact_labels": contacts.source, "fps": motion.fps,
-                                         "frames": motion.n_frames}
+    out: dict[str, Any] = {"contact_labels": contacts.source, "fps": motion.fps, "frames": motion.n_frames}
     out.update(foot_metrics(pts, motion.fps, floor, contacts.feet, th))
     out.update(force_metrics(com, motion.fps, mass, contacts.flight, forces, contacts.labels, th.friction_mu,
                              floor.normal))

@@ -20,7 +20,6 @@ class Thresholds:
     friction_mu: float = 0.7
 
 
-
 def foot_metrics(points: np.ndarray, fps: float, floor: Floor, feet_contact: np.ndarray,
                  th: Thresholds | None = None) -> dict[str, float]:
     """points (T, 4, 3) for l_heel, l_toe, r_heel, r_toe; feet_contact (T, 2) [left, right].
