@@ -153,6 +153,17 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
         assert np.abs(system.step(mu).ravel() - dense).max() < 1e-6 * np.abs(dense).max()
 
 
+def test_a_step_turns_no_bone_more_than_the_limit_and_small_steps_pass_unchanged():
+    rng = np.random.default_rng(0)
+    dq = rng.normal(scale=0.01, size=(5, 3 + 3 * solve.N_DIRS))
+    dq[2, 3 + 3 * 4: 6 + 3 * 4] = [0.0, 0.9, 0.0]  # frame 2 would turn one bone by ~0.9 rad
+    limited = solve._limit_turn(dq, 0.3)
+    turn = np.linalg.norm(limited[:, 3:].reshape(5, -1, 3), axis=2).max(axis=1)
+    assert turn[2] == pytest.approx(0.3)
+    np.testing.assert_allclose(limited[2], dq[2] * 0.3 / 0.9)  # the frame's whole step, shortened along itself
+    np.testing.assert_array_equal(np.delete(limited, 2, axis=0), np.delete(dq, 2, axis=0))
+
+
 def test_windowed_fit_is_one_seamless_motion_close_to_the_whole_sequence_fit():
     clean, feet = synthetic_walk(60.0, seconds=12.0)
     noisy, contacts = _noisy(clean), _schedule(clean, feet)
