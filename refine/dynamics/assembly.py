@@ -47,7 +47,8 @@ class MappedPart:
         H = ca.triu(ca.hessian(ca.dot(y, r), z)[0])
         name = type(part).__name__
         self._value = ca.Function(name, [z, q], [r]).map(self.n)
-        self._jac = ca.Function(f"{name}_jac", [z, q], [J.nz[:]]).map(self.n)
+        # value and Jacobian in one function: they share subexpressions, and IPOPT's jac_g and grad_f want both
+        self._jac = ca.Function(f"{name}_jac", [z, q], [r, J.nz[:]]).map(self.n)
         self._hess = ca.Function(f"{name}_hess", [z, q, y], [H.nz[:]]).map(self.n) if H.nnz() else None
         base = (self.starts * N_Z)[None, :]
         jr, jc = (np.asarray(a) for a in J.sparsity().get_triplet())
@@ -67,7 +68,8 @@ class MappedPart:
         """Slice the NLP's x and p into this part's windows, once."""
         self._zq = self.windows(x, p)
         self.value = self._value(*self._zq)  # (rows, n_windows)
-        self.jacobian_nonzeros = ca.vec(self._jac(*self._zq))
+        self.value_beside_jacobian, jac = self._jac(*self._zq)  # the same value, from the Jacobian's call
+        self.jacobian_nonzeros = ca.vec(jac)
 
     def hessian_nonzeros(self, y: ca.MX) -> ca.MX | None:
         """y: (rows, n_windows) weights of the rows."""
@@ -135,8 +137,10 @@ class Derivatives:
         hess_sp, where = _ccs(nx, nx, np.concatenate(hr), np.concatenate(hc))
         hess = ca.MX(hess_sp, ca.mtimes(_summation(hess_sp.nnz(), where), ca.vertcat(*hess_nz)))
 
-        self.functions = {"grad_f": ca.Function("grad_f", [x, p], [self.f, grad]),
-                          "jac_g": ca.Function("jac_g", [x, p], [self.g, jac]),
+        f_beside = ca.sum1(ca.vertcat(*[ca.sum2(m.value_beside_jacobian) for m in self.costs]))
+        g_beside = ca.vertcat(*[ca.vec(m.value_beside_jacobian) for m in self.constraints])
+        self.functions = {"grad_f": ca.Function("grad_f", [x, p], [f_beside, grad]),
+                          "jac_g": ca.Function("jac_g", [x, p], [g_beside, jac]),
                           "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [hess])}
 
 
