@@ -64,7 +64,7 @@ class Problem:
         d = Derivatives(self.constraints, self.costs, T)
         self._terms = ca.Function("terms", [d.x, d.p], [d.terms])
         # AMD ordering and no residual check of the KKT solves: the same iterates and objective on the
-        # force-plate files in 8 % less solve time than the automatic ordering and the default check
+        # six force-plate files in 8 % less solve time than the automatic ordering and the default check
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
                           "mu_strategy": "adaptive", "mumps_pivot_order": 0, "fast_step_computation": "yes"},

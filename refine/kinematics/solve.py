@@ -32,7 +32,7 @@ bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T).
 The tangent step is a linearization: it holds for small turns of a bone. A frame whose step would turn any
 bone by more than ``max_turn_rad`` has its whole step scaled down to that turn (a trust region per frame), so
 that one frame far from its fit (a flipped foot, a planted point the input moves) does not raise the damping
-of the whole sequence. On ../shared/data/forceplate_noisy it took the stage from 0.40 to 0.23 s per second of
+of the whole sequence. On ../shared/data/forceplate_noisy it took the fit from 0.40 to 0.23 s per second of
 motion (the 13.5 s squat fits from 30 + 30 + 10 iterations to 12 + 7 + 2), final costs within 3 %.
 """
 
