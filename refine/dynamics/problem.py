@@ -63,11 +63,15 @@ class Problem:
         self.costs = [make(ref, config) for make in COSTS]
         d = Derivatives(self.constraints, self.costs, T)
         self._terms = ca.Function("terms", [d.x, d.p], [d.terms])
-        # AMD ordering and no residual check of the KKT solves: the same iterates and objective on the
-        # six force-plate files in 8 % less solve time than the automatic ordering and the default check
+        # AMD ordering, no residual check of the KKT solves and no MUMPS scaling: the same iterates and
+        # objective on six force-plate files in 16 % less solve time than the automatic ordering, the default
+        # check and scaling. The kinematic start is near the solution, so the barrier starts small and falls
+        # monotonically (the adaptive rule probes several mu per iteration): 13 % less on the same files,
+        # objectives within 1e-4 relative
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
-                          "mu_strategy": "adaptive", "mumps_pivot_order": 0, "fast_step_computation": "yes"},
+                          "mu_strategy": "monotone", "mu_init": 1e-3, "mumps_pivot_order": 0,
+                          "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes"},
                 **d.functions, "calc_lam_p": False,
                 "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
