@@ -26,9 +26,11 @@ from ..motion import Motion
 from .problem import Solution
 from .reference import Reference
 
-IK_CONFIG = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, height_weight=0.0, max_iterations=15)
-# the target's place, heights included, as firm as its shape; the kinematic stage's tolerance (1e-4 cost
-# 20 % more time for the same foot and COM gaps on the 32 force-plate files)
+IK_CONFIG = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, height_weight=0.0, max_iterations=15,
+                             tolerance=3e-3)
+# the target's place, heights included, as firm as its shape; stopped at a 0.3 % cost decrease: on the 32
+# force-plate files the same foot gap (0.54 mm) and COM gap (0.36 -> 0.37 mm) as at 1e-3, in 3 % less dynamics
+# time (1e-4 cost 20 % more than 1e-3 for the same gaps)
 STANCE_POINT_WEIGHT = 10.0  # standing points within ~0.5 mm of p* (3: 2.5 mm)
 COM_PASSES = 2  # a second IK carried by the first one's COM gap: the final shift shrinks ~3x
 
