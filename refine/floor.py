@@ -1,4 +1,5 @@
-"""The ground plane: a point and an upward unit normal, and a robust default estimate."""
+"""The ground plane: a point and an upward unit normal, raised levels parallel to it (a box, a step), and
+robust estimates."""
 
 from __future__ import annotations
 
@@ -9,18 +10,31 @@ import numpy as np
 from .motion import Motion
 from .skeletons import CONTACT_POINTS
 
+LEVEL_TOLERANCE_M = 0.05  # a point this far below a level may still stand on it (noise, a sinking fit)
+
 
 @dataclass(frozen=True)
 class Floor:
-    """Plane {x : n . (x - p) = 0} with n the upward unit normal."""
+    """Plane {x : n . (x - p) = 0} with n the upward unit normal, and ``levels``: the heights (m, along n) of
+    raised supports parallel to it (the top of a box a drop jump starts from, a step), highest last."""
 
     normal: np.ndarray
     point: np.ndarray
     method: str = "given"
+    levels: tuple[float, ...] = ()
 
     def height(self, points: np.ndarray) -> np.ndarray:
         """Signed height above the floor of points (..., 3)."""
         return (np.asarray(points) - self.point) @ self.normal
+
+    def support(self, heights: np.ndarray) -> np.ndarray:
+        """The height of the support under each of ``heights`` (above the floor): the highest level at most
+        ``LEVEL_TOLERANCE_M`` above it, else the floor (0)."""
+        h = np.asarray(heights, dtype=float)
+        out = np.zeros(h.shape)
+        for level in self.levels:  # ascending: a higher level that qualifies overrides a lower one
+            out = np.where(h >= level - LEVEL_TOLERANCE_M, level, out)
+        return out
 
     def speed_along(self, points: np.ndarray, fps: float) -> np.ndarray:
         """Speed parallel to the floor, |v - (v . n) n|, central differences along axis 0: (T, ..., 3) -> (T, ...)."""
@@ -32,27 +46,33 @@ class Floor:
 
     def to_dict(self) -> dict:
         return {"normal": self.normal.tolist(), "point": self.point.tolist(), "method": self.method,
-                "tilt_deg": self.tilt_deg()}
+                "tilt_deg": self.tilt_deg(), "levels_m": list(self.levels)}
 
     @staticmethod
     def horizontal(height: float = 0.0) -> Floor:
         return Floor(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, height]), "horizontal")
 
 
-def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, huber_m: float = 0.01
-              ) -> tuple[np.ndarray, np.ndarray]:
+def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, huber_m: float = 0.01,
+              groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Huber IRLS fit of a plane to points (N, 3); returns (upward unit normal, a point on it).
 
     In the principal axes (u, v) of the points' horizontal spread the model is z = a u + b v + c;
     a slope is only fitted along an axis whose 5-95 % extent reaches ``min_extent_m``: across a
     walk (feet 0.2 m apart) the tilt would fit left/right marker height differences, not the floor.
+    With ``groups`` (N,) of labels 0..K-1, parallel planes: one slope, one offset c_k per group; the point
+    returned is on group 0's plane. The offsets absorb the differences between groups, so a slope is then
+    fitted only along an axis that one group alone spans by ``min_extent_m`` (a foot standing on a box is
+    not a floor's slope).
     """
+    groups = np.zeros(len(points), int) if groups is None else np.asarray(groups)
     xy = points[:, :2] - points[:, :2].mean(axis=0)
     _, _, axes = np.linalg.svd(xy, full_matrices=False)
     uv = xy @ axes.T
-    extent = np.percentile(uv, 95, axis=0) - np.percentile(uv, 5, axis=0)
+    extent = np.max([np.percentile(uv[groups == k], 95, axis=0) - np.percentile(uv[groups == k], 5, axis=0)
+                     for k in range(groups.max() + 1)], axis=0)
     cols = [uv[:, i] for i in range(2) if extent[i] >= min_extent_m]
-    A = np.column_stack([*cols, np.ones(len(points))])
+    A = np.column_stack([*cols, np.eye(groups.max() + 1)[groups]])
     w = np.ones(len(points))
     for _ in range(iters):
         sw = np.sqrt(w)
@@ -60,13 +80,44 @@ def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, hu
         r = np.abs(points[:, 2] - A @ coef)
         w = np.where(r <= huber_m, 1.0, huber_m / np.maximum(r, 1e-12))
     slopes = np.zeros(2)
-    slopes[[i for i in range(2) if extent[i] >= min_extent_m]] = coef[:-1]
+    slopes[[i for i in range(2) if extent[i] >= min_extent_m]] = coef[: len(cols)]
     grad = slopes @ axes  # dz/dx, dz/dy
     normal = np.array([-grad[0], -grad[1], 1.0])
     normal /= np.linalg.norm(normal)
     centre = points.mean(axis=0)
-    centre[2] = coef[-1]
+    centre[2] = coef[len(cols)]
     return normal, centre
+
+
+def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10, min_share: float = 0.05
+              ) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
+    """The floor under contact points (N, 3), and the raised levels some of them stand on: (normal, point,
+    levels).
+
+    One plane (:func:`fit_plane`) when it tilts at most ``max_tilt_deg``: capture floors are level to a few
+    degrees. A steeper fit means the contacts are on more than one level (a plane through a box top and the
+    floor in front of it). Then their heights along +Z, sorted, split where consecutive ones are more than
+    ``gap_m`` apart; groups holding fewer than ``min_share`` of the points are left out (their labels will
+    not fit any level and are dropped); the rest get parallel planes (one slope, one offset each). The
+    lowest is the floor, the others its levels (heights along the normal). Where no split is found the
+    single plane stands.
+    """
+    normal, point = fit_plane(points)
+    if np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))) <= max_tilt_deg:
+        return normal, point, ()
+    order = np.argsort(points[:, 2])
+    group = np.zeros(len(points), int)
+    group[order] = np.concatenate([[0], np.cumsum(np.diff(points[order, 2]) > gap_m)])
+    sizes = np.bincount(group)
+    kept = np.flatnonzero(sizes >= min_share * len(points))
+    if len(kept) < 2:
+        return normal, point, ()
+    use = np.isin(group, kept)
+    labels = np.searchsorted(kept, group[use])  # 0 = the lowest group kept
+    normal, point = fit_plane(points[use], groups=labels)
+    heights = (points[use] - point) @ normal
+    levels = tuple(float(np.median(heights[labels == k])) for k in range(1, len(kept)))
+    return normal, point, levels
 
 
 def estimate_floor(motion: Motion, contacts: np.ndarray | None = None, max_tilt_deg: float = 10.0) -> Floor:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SAMPLES
+from conftest import SAMPLES, shared_path
 from synthetic import synthetic_walk
 
 import refine
@@ -20,7 +20,9 @@ from refine.errors import StageError
 from refine.floor import Floor
 from refine.kinematics import KinematicFit
 from refine.kinematics.skeleton import Skeleton
+from refine.metrics.forces import GRAVITY_MPS2
 from refine.signal import com_acceleration
+from refine.skeletons import CANONICAL_JOINTS as CANONICAL
 from refine.windowing import window_starts
 
 FPS = 100.0
@@ -164,3 +166,25 @@ def test_a_flight_held_up_by_something_else_is_refused_and_a_free_fall_is_not():
     fit = KinematicFit(m, Skeleton.from_joints(m.joints), floor, ContactSchedule(flight), {})
     with pytest.raises(StageError, match="does not fall like a free body"):
         fit_dynamics(fit, mass=MASS)
+
+
+def test_a_drop_jump_stands_on_its_box_then_lands_on_the_floor():
+    """opencap_s4_DJ1 (clean mocap): the subject stands on a ~30 cm box, drops onto the force plates and jumps.
+    The kinematic floor is the plates' floor with the box top as a raised level (one plane through both tilted
+    ~11 degrees); the dynamics holds the standing points on the box, where they carry the body weight."""
+    path = shared_path("forceplate", "opencap_s4_DJ1.npz")
+    truth = refine.load_truth(path)
+    result = refine.run(refine.load(path), refine.RunConfig(), truth)
+    kin, dyn = result.outputs[2], result.final
+    assert dyn.name == "dynamics" and kin.floor.tilt_deg() < 2.0
+    (level,) = kin.floor.levels
+    toes = truth.joints[:, [CANONICAL.index("l_toe"), CANONICAL.index("r_toe")], 2]
+    assert level == pytest.approx(np.median(toes[:60]) - np.median(toes[150:200]), abs=0.03)  # box minus floor
+    up = dyn.floor.normal
+    standing = slice(20, 60)  # on the box, both feet down
+    feet = dyn.floor.height(dyn.motion.select(("l_heel", "l_toe", "r_heel", "r_toe"))[standing])
+    on = dyn.contacts.labels[standing]
+    assert on.any(axis=1).all() and np.abs(feet[on] - level).max() < 0.01
+    weight = (dyn.forces[standing] @ up).sum(axis=1) / (dyn.body.mass * GRAVITY_MPS2)
+    assert np.abs(weight.mean() - 1.0) < 0.1
+    assert result.metrics["dynamics"]["float_pct"] <= 2.0

@@ -13,11 +13,12 @@ from conftest import SAMPLES, shared_path
 from refine.cli import main
 from refine.config import RunConfig
 from refine.export import FORMATS, export, table_columns
+from refine.floor import Floor
 from refine.io import load
-from refine.io.opensim import OSIM_FROM_REFINE, UNLOADED_N, read_external_loads, read_mot
+from refine.io.opensim import OSIM_FROM_REFINE, UNLOADED_N, foot_loads, read_external_loads, read_mot
 from refine.io.result import read_result
 from refine.io.trc import read_trc_markers
-from refine.io.writers import PHASE_KEYS, RESULT_KEYS, write_result_npz
+from refine.io.writers import LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, write_result_npz
 from refine.pipeline import run
 from refine.skeletons import CONTACT_POINTS
 
@@ -56,7 +57,7 @@ def _mot_vectors(labels: list[str], data: np.ndarray, prefix: str) -> np.ndarray
 
 def test_result_npz_holds_phases(result_path, saved):
     with np.load(result_path) as z:
-        assert set(RESULT_KEYS) | set(PHASE_KEYS) == set(z.files)
+        assert set(RESULT_KEYS) | set(PHASE_KEYS) | {LEVEL_KEY} == set(z.files)
         T = z["joints"].shape[0]
         assert z["phases"].shape == z["phase_amplitudes"].shape == (T, 4)
         assert np.all((z["phases"] >= 0) & (z["phases"] < 1))
@@ -71,6 +72,14 @@ def test_a_result_without_phases_is_read_and_exported(result_path, saved, tmp_pa
     back = read_result(tmp_path / "old.npz")
     np.testing.assert_allclose(back.phases, saved.phases, atol=1e-12)
     assert [p.name for p in export(tmp_path / "old.npz", "csv", tmp_path)] == ["old.csv"]
+    assert back.floor.levels == ()
+
+
+def test_the_floor_levels_of_a_result_are_read_back(result_path, tmp_path):
+    with np.load(result_path) as z:
+        arrays = {k: z[k] for k in z.files} | {LEVEL_KEY: np.array([0.31])}
+    np.savez(tmp_path / "box.npz", **arrays)
+    assert read_result(tmp_path / "box.npz").floor.levels == (0.31,)
 
 
 def test_mot_round_trip_recovers_the_forces_exactly(saved, exported):
@@ -120,6 +129,18 @@ def test_cop_lies_between_heel_and_toe_when_both_are_loaded(saved, exported):
         across = np.einsum("ij,ij->i", rel, side / np.linalg.norm(side, axis=1)[:, None])
         assert np.all(along > -0.01) and np.all(along < length + 0.01)  # within 1 cm of the segment
         assert np.abs(across).max() < 0.01
+
+
+def test_a_foot_on_a_raised_level_has_its_centre_of_pressure_on_that_level():
+    """The left foot stands on a 30 cm box top (a level of the floor), the right one on the floor: each CoP is
+    the normal-force-weighted point of its foot's points, on its own support, with no free moment."""
+    floor = Floor(np.array([0.0, 0.0, 1.0]), np.zeros(3), levels=(0.3,))
+    points = np.array([[[0.0, 0.1, 0.3], [0.2, 0.1, 0.3], [0.5, -0.1, 0.0], [0.7, -0.1, 0.0]]])
+    forces = np.array([[[0.0, 0.0, 300.0], [0.0, 0.0, 100.0], [0.0, 0.0, 200.0], [0.0, 0.0, 200.0]]])
+    loads = foot_loads(forces, points, floor)
+    np.testing.assert_allclose(loads["l"][1][0], [0.05, 0.1, 0.3], atol=1e-12)
+    np.testing.assert_allclose(loads["r"][1][0], [0.6, -0.1, 0.0], atol=1e-12)
+    assert abs(loads["l"][2][0]) < 1e-9 and abs(loads["r"][2][0]) < 1e-9
 
 
 def test_trc_round_trip(saved, exported):

@@ -7,7 +7,7 @@ import pytest
 from conftest import SAMPLES
 
 from refine.contacts import ContactSchedule
-from refine.floor import Floor, estimate_floor, fit_plane
+from refine.floor import Floor, estimate_floor, fit_floor, fit_plane
 from refine.metrics import compute_metrics, load_truth
 from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
 from refine.metrics.forces import force_metrics, implied_force
@@ -123,6 +123,47 @@ def test_floor_fit_recovers_tilt_and_offset():
     n, p = fit_plane(np.column_stack([xy, z]))
     assert np.degrees(np.arccos(n @ n_true)) < 0.3
     assert abs((np.array([0, 0, 0.05]) - p) @ n) < 0.005
+
+
+def _tilted(points: np.ndarray, deg: float) -> tuple[np.ndarray, np.ndarray]:
+    a = np.radians(deg)
+    R = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    return points @ R.T, R @ [0.0, 0.0, 1.0]
+
+
+def test_contacts_on_a_box_and_the_floor_give_the_floor_and_one_raised_level():
+    """A drop jump's contacts: a 30 cm box top (more of them) and the floor in front of it, 2 degrees tilted. One
+    plane through both would tilt ~12 degrees; the fit finds the floor's tilt and the box as a level."""
+    rng = np.random.default_rng(0)
+    box = np.column_stack([rng.uniform(0, 0.4, 300), rng.uniform(-0.2, 0.2, 300), 0.30 + rng.normal(0, 0.005, 300)])
+    ground = np.column_stack([rng.uniform(0.8, 1.4, 200), rng.uniform(-0.2, 0.2, 200), rng.normal(0, 0.005, 200)])
+    points, up = _tilted(np.concatenate([box, ground]), 2.0)
+    assert np.degrees(np.arccos(fit_plane(points)[0] @ up)) > 8.0
+    normal, point, levels = fit_floor(points)
+    assert np.degrees(np.arccos(normal @ up)) < 0.3
+    assert levels == (pytest.approx(0.30, abs=0.005),)
+    floor = Floor(normal, point, levels=levels)
+    assert np.abs(floor.height(points[300:])).max() < 0.03  # the floor is under the ground contacts
+    np.testing.assert_allclose(floor.support(floor.height(points)), np.repeat([levels[0], 0.0], [300, 200]))
+    # a support is the highest level a point is on or just below; a point between levels is over the floor
+    np.testing.assert_allclose(floor.support(np.array([-0.01, 0.15, 0.27, 0.6])), [0.0, 0.0, levels[0], levels[0]])
+
+
+def test_a_single_tilted_floor_has_no_levels():
+    rng = np.random.default_rng(2)
+    walk = np.column_stack([rng.uniform(0, 3, 400), rng.uniform(-0.2, 0.2, 400), rng.normal(0, 0.005, 400)])
+    points, up = _tilted(walk, 3.0)
+    normal, _, levels = fit_floor(points)
+    assert levels == () and np.degrees(np.arccos(normal @ up)) < 0.3
+
+
+def test_float_is_measured_above_the_support_and_penetration_below_the_floor():
+    pts = standing_feet()
+    pts[:50, :, 2] = 0.30  # on a 30 cm box for 50 frames, then on the floor
+    contact = np.ones((100, 2), bool)
+    boxed = foot_metrics(pts, FPS, Floor(np.array([0.0, 0.0, 1.0]), np.zeros(3), levels=(0.30,)), contact)
+    assert boxed["float_pct"] == 0.0 and boxed["penetration_pct"] == 0.0
+    assert foot_metrics(pts, FPS, Floor.horizontal(), contact)["float_pct"] == pytest.approx(50.0)
 
 
 def test_clean_walk_truth_is_plausible_against_its_measured_contacts():

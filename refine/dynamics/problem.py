@@ -103,7 +103,7 @@ class Problem:
         ``head`` (k, N_Z): the first k frames' variables, held fixed (a window's seam)."""
         ref, T = ref or self.ref, self.T
         t0 = time.perf_counter()
-        lbx, ubx = bounds(contacts, self.config)
+        lbx, ubx = bounds(contacts, self.config, ref.support)
         held = 0 if head is None else len(head)
         lbx[:, :held] = ubx[:, :held] = np.asarray(head).T if held else 0.0
         lbx, ubx = lbx.ravel(order="F"), ubx.ravel(order="F")

@@ -64,7 +64,8 @@ def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Soluti
     target[:, FOOT] = np.where(near[..., None], points, target[:, FOOT])
     q = skeleton.initial_params(target)
     for _ in range(COM_PASSES):  # carry the free joints by the COM gap, the standing points stay on p*
-        terms = Terms(target, w, False, motion.fps, on, ref.floor.normal, ref.floor.point, IK_CONFIG)
+        terms = Terms(target, w, False, motion.fps, on, ref.floor.normal, ref.floor.point, IK_CONFIG,
+                      support=ref.support)
         q, ik = solve_windows(skeleton, q, terms)
         x, _ = skeleton.forward(q)
         com = ref.body.com(qpos_from_joints(ref.body, x, motion.joint_names))

@@ -71,6 +71,12 @@ class Reference:
     def gravity(self) -> np.ndarray:
         return -GRAVITY_MPS2 * self.floor.normal / np.linalg.norm(self.floor.normal)
 
+    @property
+    def support(self) -> np.ndarray:
+        """(T, 4) height above the floor of the support under each kinematic contact point (0, or a raised
+        level of the floor it stands on: :meth:`refine.floor.Floor.support`)."""
+        return self.floor.support(self.floor.height(self.points))
+
     def support_demand_bw(self) -> np.ndarray:
         """(T,) normal support the kinematic COM asks for, m (c''_k - g) . n / (m g) in body weights (central
         second differences, as the output's residual is measured; not clipped): ~0 in flight, ~1 standing."""

@@ -10,9 +10,9 @@ z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3)]:
 - p_i: contact point i in the floor frame (u, v, height above the floor), m.
 
 The contact schedule enters through bounds only (:func:`bounds`): in stance a point's height is
-0 (on the floor) and 0 <= beta <= max_force_bw / 4 (so f_n <= max_force_bw); in
-swing beta = 0 and the height >= 0. That a standing point stays still is a constraint whose
-bounds the schedule sets.
+that of its support (0 on the floor, a raised level's height on a box) and
+0 <= beta <= max_force_bw / 4 (so f_n <= max_force_bw); in swing beta = 0 and the height >= 0.
+That a standing point stays still is a constraint whose bounds the schedule sets.
 """
 
 from __future__ import annotations
@@ -72,17 +72,20 @@ class Frame:
         return self.z[P[i]]
 
 
-def bounds(contacts: np.ndarray, config: DynamicsConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(lbx, ubx), each (N_Z, T), for a schedule ``contacts`` (T, 4)."""
+def bounds(contacts: np.ndarray, config: DynamicsConfig, support: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(lbx, ubx), each (N_Z, T), for a schedule ``contacts`` (T, 4) on supports ``support`` (T, 4) heights
+    above the floor (default: all on the floor)."""
     T = len(contacts)
+    support = np.zeros(contacts.shape) if support is None else support
     lo, hi = np.full((N_Z, T), -np.inf), np.full((N_Z, T), np.inf)
     for i in range(4):
         on = contacts[:, i]
         lo[B[i]] = 0.0
         hi[B[i]] = np.where(on, config.max_force_bw / 4, 0.0)
         h = P[i].start + 2
-        lo[h] = 0.0
-        hi[h] = np.where(on, 0.0, np.inf)
+        lo[h] = np.where(on, support[:, i], 0.0)
+        hi[h] = np.where(on, support[:, i], np.inf)
     return lo, hi
 
 

@@ -18,7 +18,8 @@ points on the floor, c = (f_h,n p_h + f_t,n p_t) / F_n, the normal-force-weighte
 and toe. A foot bearing less than ``UNLOADED_N`` along n has c = the floor projection of
 the heel-toe midpoint (no NaN, and a point that follows the foot, as in OpenSim's own files);
 F and tau are written as they are (swing forces are zero), so the moment is exact up to
-|c - q| UNLOADED_N there.
+|c - q| UNLOADED_N there. A foot on a raised level of the floor (a box top, :meth:`Floor.support`
+of its lower point) has q raised by that level along n: its centre of pressure is on the box.
 
 Columns follow OpenSim's Gait2354 example (``subject01_walk1_grf.mot``): the right foot is
 ``ground_force_vx vy vz``, ``ground_force_px py pz``, ``ground_torque_x y z``; the left foot has the
@@ -62,9 +63,10 @@ def foot_loads(forces: np.ndarray, points: np.ndarray, floor: Floor
     """Per foot ('l', 'r') the force F (T, 3), centre of pressure c (T, 3) and free moment tau (T,)
     of the heel and toe forces ``forces`` (T, 4, 3) at ``points`` (T, 4, 3), refine's frame; rules
     in the module docstring."""
-    n, q = floor.normal / np.linalg.norm(floor.normal), floor.point
+    n = floor.normal / np.linalg.norm(floor.normal)
     out = {}
     for side, (h, t) in FEET.items():
+        q = floor.point + floor.support(np.minimum(floor.height(points[:, h]), floor.height(points[:, t])))[:, None] * n
         F = forces[:, h] + forces[:, t]
         M = np.cross(points[:, h] - q, forces[:, h]) + np.cross(points[:, t] - q, forces[:, t])
         Fn = F @ n

@@ -12,7 +12,7 @@ from ..errors import InputError
 from ..floor import Floor
 from ..motion import Motion
 from ..phases import local_phases
-from .writers import PHASE_KEYS, RESULT_KEYS
+from .writers import LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,5 +57,6 @@ def read_result(path: str | Path) -> SavedResult:
     else:  # written before phases were part of the result
         phases, amplitudes = local_phases(d["contacts"], motion.fps)
     return SavedResult(stage, motion, ContactSchedule(d["contacts"], None, f"result.npz ({stage})"),
-                       Floor(d["floor_normal"], d["floor_point"], "result.npz"), d["com"], forces, float(d["mass"]),
+                       Floor(d["floor_normal"], d["floor_point"], "result.npz",
+                             tuple(float(v) for v in d.get(LEVEL_KEY, ()))), d["com"], forces, float(d["mass"]),
                        phases, amplitudes)

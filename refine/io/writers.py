@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 RESULT_KEYS = ("joints", "joint_names", "fps", "contact_names", "contacts", "forces", "com", "floor_normal",
                "floor_point", "mass", "world_from_input", "stage")
 PHASE_KEYS = ("phases", "phase_amplitudes")  # written by this version; optional when reading
+LEVEL_KEY = "floor_levels"  # raised levels of the floor (m above it); optional when reading
 
 
 def result_arrays(result: Result) -> dict[str, np.ndarray]:
@@ -39,6 +40,7 @@ def result_arrays(result: Result) -> dict[str, np.ndarray]:
         "com": np.asarray(out.com, dtype=np.float64),
         "floor_normal": out.floor.normal.astype(np.float64),
         "floor_point": out.floor.point.astype(np.float64),
+        LEVEL_KEY: np.asarray(out.floor.levels, dtype=np.float64),
         "mass": np.float64(result.mass),
         "world_from_input": m.world_from_input.astype(np.float64),
         "stage": np.array(out.name),

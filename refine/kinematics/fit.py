@@ -12,7 +12,7 @@ import numpy as np
 
 from ..body import body_and_com
 from ..contacts.schedule import ContactSchedule
-from ..floor import Floor, fit_plane
+from ..floor import Floor, fit_floor, fit_plane
 from ..motion import Motion
 from ..signal import lowpass
 from .skeleton import IDX, Skeleton
@@ -41,12 +41,15 @@ class KinematicFit:
 
 
 def _floor_from(x: np.ndarray, contacts: np.ndarray) -> Floor:
+    """The floor (and raised levels, :func:`refine.floor.fit_floor`) under the planted points of x."""
     pts = x[:, FOOT][contacts]
     if len(pts) < 3:
         low = x[:, FOOT].reshape(-1, 3)
-        pts = low[low[:, 2] <= np.quantile(low[:, 2], 0.1)]
-    normal, point = fit_plane(pts)
-    return Floor(normal, point, "huber plane on planted points of the kinematic fit")
+        normal, point = fit_plane(low[low[:, 2] <= np.quantile(low[:, 2], 0.1)])
+        return Floor(normal, point, "huber plane on the lowest foot points of the kinematic fit")
+    normal, point, levels = fit_floor(pts)
+    what = f" and {len(levels)} raised level(s)" if levels else ""
+    return Floor(normal, point, f"huber plane on planted points of the kinematic fit{what}", levels)
 
 
 def initial_path(rel: np.ndarray, contacts: np.ndarray, fps: float) -> np.ndarray:
@@ -92,14 +95,16 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
-    height = (x[:, FOOT] - floor.point) @ floor.normal
-    disowned = labels & (height > config.drop_contact_above_m)
+    height = floor.height(x[:, FOOT])
+    disowned = labels & (height - floor.support(height) > config.drop_contact_above_m)
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
     for _ in range(config.irls_rounds):
         w = base_w * _huber_weights(x - x[:, [PELVIS]], y - y[:, [PELVIS]], config.huber_m)  # on the shape
-        terms = Terms(y, w, motion.root_relative, motion.fps, labels, floor.normal, floor.point, config)
+        support = floor.support(floor.height(x[:, FOOT]))
+        terms = Terms(y, w, motion.root_relative, motion.fps, labels, floor.normal, floor.point, config,
+                      support=support)
         q, rep = solve_windows(skel, q, terms)
         reports.append(rep)
         x, _ = skel.forward(q)
@@ -107,7 +112,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
-              "floor_tilt_deg": floor.tilt_deg()}
+              "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels)}
     log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped",
              report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]), report["seconds"],
              report["contacts_dropped"])

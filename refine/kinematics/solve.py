@@ -10,7 +10,8 @@ a scale in its own units (:class:`KinematicsConfig`):
     smooth    (x_t+1,j - 2 x_tj + x_t-1,j) fps^2 / a_sigma,   a_sigma = sigma_data (2 pi f_c)^2
     planted   horizontal (x_t+1,p - x_tp) fps / v_sigma       for a point in contact at t and t+1
               (x landing_weight when in contact at only one of them: feet land and leave slowly)
-    on floor  n . (x_tp - p0) / floor_sigma                   for a point in contact
+    on floor  (n . (x_tp - p0) - s_tp) / floor_sigma          for a point in contact, s_tp its support's height
+                                                              (0, or a raised level of the floor: a box top)
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
     gauge     (|d| - 1) / 1                                    bone directions near unit length
 
@@ -103,10 +104,13 @@ class Terms:
     point: np.ndarray | None = None
     config: KinematicsConfig = field(default_factory=KinematicsConfig)
     held: int = 0  # the first frames stay at q0 (the seam of a windowed fit)
+    support: np.ndarray | None = None  # (T, 4) height above the floor of each point's support (None: all 0)
 
     def window(self, a: int, b: int, held: int = 0) -> Terms:
         """The terms of frames [a, b), the first ``held`` of them held."""
-        return dataclasses.replace(self, y=self.y[a:b], w=self.w[a:b], contacts=self.contacts[a:b], held=held)
+        support = None if self.support is None else self.support[a:b]
+        return dataclasses.replace(self, y=self.y[a:b], w=self.w[a:b], contacts=self.contacts[a:b], held=held,
+                                   support=support)
 
 
 @dataclass(frozen=True)
@@ -150,7 +154,8 @@ def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
            wt.height * ((x - y) @ _up(terms))]
     if terms.normal is not None:
         h = (x[:, FOOT] - terms.point) @ terms.normal
-        out += [wt.floor * h, wt.above * np.minimum(h, 0.0)]
+        lift = h if terms.support is None else h - terms.support
+        out += [wt.floor * lift, wt.above * np.minimum(h, 0.0)]
     return out
 
 
