@@ -124,8 +124,28 @@ def view_azimuth(motion: Motion) -> float:
     return float(np.degrees(np.arctan2(d[0], -d[1])) + CAMERA_OBLIQUE_DEG)
 
 
-def _scene_xml(body_xml: str, floor: Floor, extent: float, rgba: str, width: int, height: int) -> str:
-    """The body model's MJCF plus lights, a checker floor on ``floor`` and an offscreen buffer."""
+def platforms(floor: Floor, points: np.ndarray, contacts: np.ndarray, margin: float = 0.1
+              ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """One box per raised level of ``floor`` that contact points (T, 4, 3) with labels (T, 4) stand on: its
+    centre and half sizes (along x, y and the normal), from the floor up to the level, over the points'
+    horizontal extent plus ``margin``."""
+    support = floor.support(floor.height(points))
+    boxes = []
+    for level in floor.levels:
+        pts = points[contacts & (support == level)]
+        if len(pts) == 0:
+            continue
+        lo, hi = pts[:, :2].min(axis=0) - margin, pts[:, :2].max(axis=0) + margin
+        base = np.array([*(lo + hi) / 2, 0.0])
+        base[2] = floor.point[2] - ((base[:2] - floor.point[:2]) @ floor.normal[:2]) / floor.normal[2]
+        boxes.append((base + 0.5 * level * floor.normal, np.array([*(hi - lo) / 2, level / 2])))
+    return boxes
+
+
+def _scene_xml(body_xml: str, floor: Floor, extent: float, rgba: str, width: int, height: int,
+               boxes: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> str:
+    """The body model's MJCF plus lights, a checker floor on ``floor``, the ``boxes`` (centre, half sizes) of its
+    raised levels and an offscreen buffer."""
     root = ET.fromstring(body_xml)
     root.find("default").find("geom").set("rgba", rgba)
     visual = ET.SubElement(root, "visual")
@@ -146,6 +166,10 @@ def _scene_xml(body_xml: str, floor: Floor, extent: float, rgba: str, width: int
     ET.SubElement(world, "geom", name="floor", type="plane", material="grid", rgba="1 1 1 1",
                   size=f"{extent:.3f} {extent:.3f} {max(1.0, extent / 20):.3f}",
                   pos=" ".join(f"{v:.6f}" for v in floor.point), quat=" ".join(f"{v:.8f}" for v in quat))
+    for k, (centre, half) in enumerate(boxes):
+        ET.SubElement(world, "geom", name=f"level{k}", type="box", rgba="0.62 0.58 0.52 1", contype="0",
+                      conaffinity="0", size=" ".join(f"{v:.4f}" for v in half),
+                      pos=" ".join(f"{v:.6f}" for v in centre), quat=" ".join(f"{v:.8f}" for v in quat))
     return ET.tostring(root, encoding="unicode")
 
 
@@ -166,7 +190,8 @@ class Panel:
         pelvis = self.qpos[:, :3]
         extent = float(np.max(np.abs(pelvis[:, :2] - out.floor.point[:2]))) + 10.0
         rgba = BODY_RGBA.get(out.name, AFTER_RGBA)
-        self.model = mujoco.MjModel.from_xml_string(_scene_xml(body.xml, out.floor, extent, rgba, *size))
+        boxes = platforms(out.floor, m.select(CONTACT_POINTS), out.contacts.labels)
+        self.model = mujoco.MjModel.from_xml_string(_scene_xml(body.xml, out.floor, extent, rgba, *size, boxes))
         self.data = mujoco.MjData(self.model)
         self.sites = [self.model.site(n).id for n in CONTACT_POINTS]
         self.label = out.name if out.name == "input" else f"refined: {out.name}"

@@ -11,10 +11,21 @@ import pytest
 from conftest import SAMPLES
 
 from refine.cli import main
+from refine.floor import Floor
 from refine.io import load
 from refine.io.result import read_result
 from refine.metrics.forces import GRAVITY_MPS2
-from refine.render import ARROW_M_PER_BW, ARROW_RGBA, CONTACT_ON, Panel, headless_gl, video_frames, view_azimuth
+from refine.render import (
+    ARROW_M_PER_BW,
+    ARROW_RGBA,
+    CONTACT_ON,
+    Panel,
+    _scene_xml,
+    headless_gl,
+    platforms,
+    video_frames,
+    view_azimuth,
+)
 
 WALK = SAMPLES / "walk_noisy_world.npz"  # 151 frames at 60 fps
 
@@ -108,6 +119,22 @@ def test_run_render_writes_the_video_beside_the_report(tmp_path):
     assert (out / "report.html").is_file()
     frames = _decode(out / "video.mp4")
     assert len(frames) == len(video_frames(151, 60.0, 30.0)) and frames[0].shape == (480, 640, 3)
+
+
+def test_a_raised_level_is_drawn_as_a_box_under_the_feet_that_stand_on_it():
+    floor = Floor(np.array([0.0, 0.0, 1.0]), np.zeros(3), levels=(0.3,))
+    points = np.zeros((10, 4, 3))
+    points[:5, :, 0] = [0.0, 0.2, 0.0, 0.2]  # on the box for 5 frames, then on the floor 1 m ahead
+    points[:5, :, 2] = 0.3
+    points[5:, :, 0] = 1.0
+    (centre, half), = platforms(floor, points, np.ones((10, 4), bool), margin=0.1)
+    np.testing.assert_allclose(centre, [0.1, 0.0, 0.15])
+    np.testing.assert_allclose(half, [0.2, 0.1, 0.15])
+    body = "<mujoco><default><geom/></default><worldbody/></mujoco>"
+    model = mujoco.MjModel.from_xml_string(_scene_xml(body, floor, 5.0, "1 1 1 1", 64, 48, [(centre, half)]))
+    box = model.geom("level0")
+    assert box.type[0] == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(box.size, half)
 
 
 def test_camera_azimuth_from_facing_agrees_with_travel():
