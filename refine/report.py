@@ -26,7 +26,7 @@ SCHEMA_VERSION = "1.0"
 METRICS: dict[str, tuple[str, str, str | None]] = {
     "penetration_pct": ("Penetration", "% foot-point frames > 2 cm below floor", "low"),
     "penetration_max_mm": ("Max penetration depth", "mm", "low"),
-    "float_pct": ("Float", "% contact foot-frames > 3 cm above floor", "low"),
+    "float_pct": ("Float", "% contact foot-frames > 3 cm above their support", "low"),
     "skate_pct": ("Skate", "% contact foot-frames, both points > 0.10 m/s", "low"),
     "skate_near_floor_pct": ("Skate near floor (label-free)", "% point-frames < 5 cm, > 0.10 m/s", "low"),
     "float_pct_truth_labels": ("Float (measured contacts)", "% contact foot-frames", "low"),
@@ -179,15 +179,17 @@ def report_figures(result: Result) -> list[tuple[str, str]]:
                 f"Vertical ground reaction force, body weights. {follow}; orange is what the input's centre of "
                 "mass implies. Grey: stance of the final stage.")]
 
-    def heights(out: StageOutput) -> np.ndarray:
-        return _lowest_per_foot(out.floor.height(out.motion.select(CONTACT_POINTS)))
+    def heights(out: StageOutput) -> np.ndarray:  # above each point's support: the floor or a raised level
+        h = out.floor.height(out.motion.select(CONTACT_POINTS))
+        return _lowest_per_foot(h - out.floor.support(h))
 
     def speeds(out: StageOutput) -> np.ndarray:
         return _lowest_per_foot(out.floor.speed_along(out.motion.select(CONTACT_POINTS), fps))
 
     figures += [
         (plots.foot_height_plot(time, heights(before), heights(after), stance, th.float_m, th.penetration_m),
-         "Height of each foot's lowest point above the floor (each stage's own floor). In the grey stance "
+         "Height of each foot's lowest point above its support (each stage's own floor, or a raised level of it "
+         "such as a box top the foot stands on). In the grey stance "
          "phases a plausible foot sits on the zero line, between the dotted float and penetration limits."),
         (plots.skate_plot(time, speeds(before), speeds(after), stance, th.skate_speed_mps),
          "Horizontal speed of each foot's slower point while the final stage has that foot planted (the same "
