@@ -36,6 +36,11 @@ class Floor:
             out = np.where(h >= level - LEVEL_TOLERANCE_M, level, out)
         return out
 
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Signed height of points (..., 3) above the support under each (:meth:`support`)."""
+        h = self.height(points)
+        return h - self.support(h)
+
     def speed_along(self, points: np.ndarray, fps: float) -> np.ndarray:
         """Speed parallel to the floor, |v - (v . n) n|, central differences along axis 0: (T, ..., 3) -> (T, ...)."""
         v = np.gradient(np.asarray(points), axis=0) * fps

@@ -180,8 +180,7 @@ def report_figures(result: Result) -> list[tuple[str, str]]:
                 "mass implies. Grey: stance of the final stage.")]
 
     def heights(out: StageOutput) -> np.ndarray:  # above each point's support: the floor or a raised level
-        h = out.floor.height(out.motion.select(CONTACT_POINTS))
-        return _lowest_per_foot(h - out.floor.support(h))
+        return _lowest_per_foot(out.floor.clearance(out.motion.select(CONTACT_POINTS)))
 
     def speeds(out: StageOutput) -> np.ndarray:
         return _lowest_per_foot(out.floor.speed_along(out.motion.select(CONTACT_POINTS), fps))

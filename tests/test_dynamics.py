@@ -171,7 +171,7 @@ def test_a_flight_held_up_by_something_else_is_refused_and_a_free_fall_is_not():
 def test_a_drop_jump_stands_on_its_box_then_lands_on_the_floor():
     """opencap_s4_DJ1 (clean mocap): the subject stands on a ~30 cm box, drops onto the force plates and jumps.
     The kinematic floor is the plates' floor with the box top as a raised level (one plane through both tilted
-    ~11 degrees); the dynamics holds the standing points on the box, where they carry the body weight."""
+    ~15 degrees); the dynamics holds the standing points on the box, where they carry the body weight."""
     path = shared_path("forceplate", "opencap_s4_DJ1.npz")
     truth = refine.load_truth(path)
     result = refine.run(refine.load(path), refine.RunConfig(), truth)

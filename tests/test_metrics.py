@@ -133,7 +133,7 @@ def _tilted(points: np.ndarray, deg: float) -> tuple[np.ndarray, np.ndarray]:
 
 def test_contacts_on_a_box_and_the_floor_give_the_floor_and_one_raised_level():
     """A drop jump's contacts: a 30 cm box top (more of them) and the floor in front of it, 2 degrees tilted. One
-    plane through both would tilt ~12 degrees; the fit finds the floor's tilt and the box as a level."""
+    plane through both would tilt more than 8 degrees; the fit finds the floor's tilt and the box as a level."""
     rng = np.random.default_rng(0)
     box = np.column_stack([rng.uniform(0, 0.4, 300), rng.uniform(-0.2, 0.2, 300), 0.30 + rng.normal(0, 0.005, 300)])
     ground = np.column_stack([rng.uniform(0.8, 1.4, 200), rng.uniform(-0.2, 0.2, 200), rng.normal(0, 0.005, 200)])

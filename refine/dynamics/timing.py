@@ -68,7 +68,7 @@ def refine_timing(problem: Problem, sol: Solution, config: DynamicsConfig) -> tu
     c0 = sol.contacts
     may_grow, may_release = _edges(c0)
     ref = problem.ref
-    may_grow &= ref.floor.height(ref.points) - ref.support < config.contact_height_m
+    may_grow &= ref.floor.clearance(ref.points) < config.contact_height_m
     moved = np.zeros_like(c0)
     demanded = ref.support_demand_bw() > config.timing_demand_bw
     for k in range(config.timing_rounds):
