@@ -95,8 +95,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
-    height = floor.height(x[:, FOOT])
-    disowned = labels & (height - floor.support(height) > config.drop_contact_above_m)
+    disowned = labels & (floor.clearance(x[:, FOOT]) > config.drop_contact_above_m)
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
