@@ -36,10 +36,17 @@ class Floor:
             out = np.where(h >= level - LEVEL_TOLERANCE_M, level, out)
         return out
 
+    def support_under(self, points: np.ndarray) -> np.ndarray:
+        """The height above the floor of the support under each of points (..., 3) (:meth:`support`)."""
+        return self.support(self.height(points))
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed height of points (..., 3) above the support under each (:meth:`support`)."""
-        h = self.height(points)
-        return h - self.support(h)
+        return self.height(points) - self.support_under(points)
+
+    def z_at(self, xy: np.ndarray) -> np.ndarray:
+        """The floor plane's z at horizontal positions xy (..., 2)."""
+        return self.point[2] - ((np.asarray(xy) - self.point[:2]) @ self.normal[:2]) / self.normal[2]
 
     def speed_along(self, points: np.ndarray, fps: float) -> np.ndarray:
         """Speed parallel to the floor, |v - (v . n) n|, central differences along axis 0: (T, ..., 3) -> (T, ...)."""

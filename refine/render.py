@@ -129,15 +129,14 @@ def platforms(floor: Floor, points: np.ndarray, contacts: np.ndarray, margin: fl
     """One box per raised level of ``floor`` that contact points (T, 4, 3) with labels (T, 4) stand on: its
     centre and half sizes (along x, y and the normal), from the floor up to the level, over the points'
     horizontal extent plus ``margin``."""
-    support = floor.support(floor.height(points))
+    support = floor.support_under(points)
     boxes = []
     for level in floor.levels:
         pts = points[contacts & (support == level)]
         if len(pts) == 0:
             continue
         lo, hi = pts[:, :2].min(axis=0) - margin, pts[:, :2].max(axis=0) + margin
-        base = np.array([*(lo + hi) / 2, 0.0])
-        base[2] = floor.point[2] - ((base[:2] - floor.point[:2]) @ floor.normal[:2]) / floor.normal[2]
+        base = np.array([*(lo + hi) / 2, floor.z_at((lo + hi) / 2)])
         boxes.append((base + 0.5 * level * floor.normal, np.array([*(hi - lo) / 2, level / 2])))
     return boxes
 
@@ -205,9 +204,8 @@ class Panel:
         self.camera = mujoco.MjvCamera()
         self.camera.azimuth, self.camera.elevation = azimuth, CAMERA_ELEVATION_DEG
         self.camera.distance = CAMERA_DISTANCE_PER_HEIGHT * body_height
-        n, p = out.floor.normal, out.floor.point
         self.lookat = _smooth(pelvis, round(SMOOTH_S * fps))  # at 0.45 body heights above the floor below it
-        self.lookat[:, 2] = p[2] - ((self.lookat[:, :2] - p[:2]) @ n[:2]) / n[2] + 0.45 * body_height
+        self.lookat[:, 2] = out.floor.z_at(self.lookat[:, :2]) + 0.45 * body_height
         self.viewport = mujoco.MjrRect(0, 0, *size)
         self.rgb = np.empty((self.height, self.width, 3), np.uint8)
 

@@ -75,7 +75,7 @@ class Reference:
     def support(self) -> np.ndarray:
         """(T, 4) height above the floor of the support under each kinematic contact point (0, or a raised
         level of the floor it stands on: :meth:`refine.floor.Floor.support`)."""
-        return self.floor.support(self.floor.height(self.points))
+        return self.floor.support_under(self.points)
 
     def support_demand_bw(self) -> np.ndarray:
         """(T,) normal support the kinematic COM asks for, m (c''_k - g) . n / (m g) in body weights (central

@@ -101,9 +101,8 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     reports = [rep1]
     for _ in range(config.irls_rounds):
         w = base_w * _huber_weights(x - x[:, [PELVIS]], y - y[:, [PELVIS]], config.huber_m)  # on the shape
-        support = floor.support(floor.height(x[:, FOOT]))
         terms = Terms(y, w, motion.root_relative, motion.fps, labels, floor.normal, floor.point, config,
-                      support=support)
+                      support=floor.support_under(x[:, FOOT]))
         q, rep = solve_windows(skel, q, terms)
         reports.append(rep)
         x, _ = skel.forward(q)
