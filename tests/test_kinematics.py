@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SAMPLES
+from conftest import SAMPLES, shared_path
 from synthetic import synthetic_walk
 
 import refine
@@ -106,6 +106,28 @@ def test_root_relative_input_gets_its_path_back():
     assert err["w_mpjpe_sim_mm"] < 50.0
     travelled = np.linalg.norm(fit.motion["pelvis"][-1, :2] - fit.motion["pelvis"][0, :2])
     assert travelled == pytest.approx(np.linalg.norm(clean["pelvis"][-1, :2] - clean["pelvis"][0, :2]), rel=0.1)
+
+
+def test_root_relative_squat_lowers_the_pelvis_and_keeps_its_planted_feet():
+    """A root-relative squat: the feet rise towards the fixed pelvis. The start path lowers the pelvis
+    instead (planted points at height 0), so no planted label is dropped as "above the floor" and the
+    body's height follows the truth's (before, the bottom 27 % of the squat lost every foot contact)."""
+    path = shared_path("forceplate", "opencap_s4_squats1.npz")
+    clean = refine.load(path)
+    truth = refine.load_truth(path)
+    part = slice(0, int(4.0 * clean.fps))  # the first squats: 4 s
+    clean = clean.with_joints(clean.joints[part], confidence=clean.confidence[part])
+    rel = clean.with_joints(clean.joints - clean["pelvis"][:, None], root_relative=True)
+    feet = truth.contact[part] & truth.contact_valid[part]
+    assert feet.all(), "this stretch stands on both plates throughout"
+    fit = fit_kinematics(rel, _schedule(clean, feet))
+    assert fit.report["contacts_dropped"] == 0
+    assert fit.contacts.feet.all()
+    depth_truth = clean["pelvis"][:, 2] - np.median(clean["pelvis"][:, 2])
+    depth_fit = fit.motion["pelvis"] @ fit.floor.normal
+    depth_fit = depth_fit - np.median(depth_fit)
+    assert np.ptp(depth_truth) > 0.2, "the stretch holds a real squat"
+    assert np.max(np.abs(depth_fit - depth_truth)) < 0.03
 
 
 def test_noisy_sample_improves_on_every_foot_figure(tmp_path):

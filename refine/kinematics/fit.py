@@ -55,20 +55,22 @@ def _floor_from(x: np.ndarray, contacts: np.ndarray) -> Floor:
 def initial_path(rel: np.ndarray, contacts: np.ndarray, fps: float) -> np.ndarray:
     """Root path (T, 3) that keeps planted points still, for input without a global path.
 
-    Root velocity = minus the mean horizontal velocity of the points in contact (relative to the
-    pelvis); frames without contact take the velocity interpolated between their neighbours (a
-    ballistic phase keeps its momentum); integrated from the origin. Vertical motion stays with
-    the data (the floor term fixes it)."""
+    Horizontally, root velocity = minus the mean horizontal velocity of the points in contact (relative
+    to the pelvis), integrated from the origin. Vertically, root height = minus the mean height of the
+    points in contact (relative to the pelvis), so that they stand at height 0: a squat lowers the
+    pelvis instead of lifting the feet. Frames without contact take values interpolated between their
+    neighbours (a ballistic phase keeps its momentum)."""
     v = np.gradient(rel[:, FOOT, :2], axis=0) * fps  # (T, 4, 2)
     n = contacts.sum(axis=1)
     have = n > 0
-    root_v = np.zeros((len(rel), 3))
+    path = np.zeros((len(rel), 3))
     if have.any():
-        mean_v = -(v * contacts[..., None]).sum(axis=1)[have] / n[have, None]
         t = np.arange(len(rel))
+        mean_v = -(v * contacts[..., None]).sum(axis=1)[have] / n[have, None]
         for a in range(2):
-            root_v[:, a] = np.interp(t, t[have], mean_v[:, a])
-    path = np.cumsum(root_v, axis=0) / fps
+            path[:, a] = np.cumsum(np.interp(t, t[have], mean_v[:, a])) / fps
+        height = -(rel[:, FOOT, 2] * contacts).sum(axis=1)[have] / n[have]
+        path[:, 2] = np.interp(t, t[have], height)
     return path - path[0]
 
 
