@@ -59,7 +59,8 @@ def initial_path(rel: np.ndarray, contacts: np.ndarray, fps: float) -> np.ndarra
     to the pelvis), integrated from the origin. Vertically, root height = minus the mean height of the
     points in contact (relative to the pelvis), so that they stand at height 0: a squat lowers the
     pelvis instead of lifting the feet. Frames without contact take values interpolated between their
-    neighbours (a ballistic phase keeps its momentum)."""
+    neighbours: the velocity horizontally (a ballistic phase keeps its momentum), the height vertically
+    (the floor term of the later passes shapes the flight)."""
     v = np.gradient(rel[:, FOOT, :2], axis=0) * fps  # (T, 4, 2)
     n = contacts.sum(axis=1)
     have = n > 0
