@@ -42,7 +42,8 @@ class Floor:
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed height of points (..., 3) above the support under each (:meth:`support`)."""
-        return self.height(points) - self.support_under(points)
+        h = self.height(points)
+        return h - self.support(h)
 
     def z_at(self, xy: np.ndarray) -> np.ndarray:
         """The floor plane's z at horizontal positions xy (..., 2)."""
