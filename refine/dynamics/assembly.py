@@ -20,6 +20,8 @@ from .part import Part
 from .reference import N_PARAMS
 from .variables import N_Z, Frame, edges
 
+CSE = {"cse": True}  # common subexpressions eliminated: the Lagrangian Hessian evaluates in about half the time
+
 
 @dataclass(frozen=True, eq=False)
 class _Triplets:
@@ -33,7 +35,7 @@ class MappedPart:
     """One part on all its windows: value, Jacobian nonzeros and Hessian nonzeros as mapped
     functions, and where those nonzeros go in the NLP's matrices."""
 
-    def __init__(self, part: Part, T: int):
+    def __init__(self, part: Part, T: int, fold_hessian: bool = False):
         w = part.window
         self.part, self.starts = part, np.asarray(part.starts(T))
         self.n = len(self.starts)
@@ -46,10 +48,20 @@ class MappedPart:
         J = ca.jacobian(r, z)
         H = ca.triu(ca.hessian(ca.dot(y, r), z)[0])
         name = type(part).__name__
-        self._value = ca.Function(name, [z, q], [r]).map(self.n)
+        self._value = ca.Function(name, [z, q], [r], CSE).map(self.n)
         # value and Jacobian in one function: they share subexpressions, and IPOPT's jac_g and grad_f want both
-        self._jac = ca.Function(f"{name}_jac", [z, q], [r, J.nz[:]]).map(self.n)
-        self._hess = ca.Function(f"{name}_hess", [z, q, y], [H.nz[:]]).map(self.n) if H.nnz() else None
+        self._jac = ca.Function(f"{name}_jac", [z, q], [r, J.nz[:]], CSE).map(self.n)
+        # a cost's Hessian is lam_f H_1; where H_1 depends on neither z nor q (a quadratic cost) its nonzeros are
+        # numbers, summed once over the windows instead of evaluated on each of them at every iteration. (The
+        # constraints' Hessians are linear in their multipliers with constant coefficients too, but as one constant
+        # sparse matrix those coefficients cost more to build than their mapped evaluation costs in a solve.)
+        self.hessian_coefficients = None
+        if fold_hessian and H.nnz() and self.rows == 1 and not ca.depends_on(H, ca.vertcat(z, q)):
+            A = ca.Function(f"{name}_hess_coefficients", [y], [H.nz[:]])
+            self.hessian_coefficients = np.asarray(A(1)).reshape(H.nnz(), 1)
+        mapped = H.nnz() and self.hessian_coefficients is None
+        self._hess = ca.Function(f"{name}_hess", [z, q, y], [H.nz[:]], CSE).map(self.n) if mapped else None
+        self.has_hessian = self._hess is not None
         base = (self.starts * N_Z)[None, :]
         jr, jc = (np.asarray(a) for a in J.sparsity().get_triplet())
         hr, hc = (np.asarray(a) for a in H.sparsity().get_triplet())
@@ -57,16 +69,20 @@ class MappedPart:
         self.jac_triplets = _Triplets((jr[:, None] + window_rows).ravel(order="F"),
                                       (jc[:, None] + base).ravel(order="F"))
         self.hess_triplets = _Triplets((hr[:, None] + base).ravel(order="F"), (hc[:, None] + base).ravel(order="F"))
-        self._x_index = (np.arange(w * N_Z)[:, None] + base).ravel(order="F").tolist()
-        self._p_index = (np.arange(w * N_PARAMS)[:, None] + self.starts[None, :] * N_PARAMS).ravel(order="F").tolist()
 
     def windows(self, x: ca.MX, p: ca.MX) -> tuple[ca.MX, ca.MX]:
-        w = self.part.window
-        return (ca.reshape(x[self._x_index], w * N_Z, self.n), ca.reshape(p[self._p_index], w * N_PARAMS, self.n))
+        """x and p sliced into this part's windows, (w N_Z, n) and (w N_PARAMS, n): one frame's window is
+        the frames themselves, no copy."""
+        w, T = self.part.window, x.numel() // N_Z
+        if w == 1 and self.n == T:
+            return ca.reshape(x, N_Z, T), ca.reshape(p, N_PARAMS, T)
+        xi = (np.arange(w * N_Z)[:, None] + self.starts[None, :] * N_Z).ravel(order="F").tolist()
+        pi = (np.arange(w * N_PARAMS)[:, None] + self.starts[None, :] * N_PARAMS).ravel(order="F").tolist()
+        return ca.reshape(x[xi], w * N_Z, self.n), ca.reshape(p[pi], w * N_PARAMS, self.n)
 
-    def bind(self, x: ca.MX, p: ca.MX) -> None:
-        """Slice the NLP's x and p into this part's windows, once."""
-        self._zq = self.windows(x, p)
+    def bind(self, zq: tuple[ca.MX, ca.MX]) -> None:
+        """Evaluate on the NLP's windows ``zq`` (from :meth:`windows`, shared by parts with the same windows)."""
+        self._zq = zq
         self.value = self._value(*self._zq)  # (rows, n_windows)
         self.value_beside_jacobian, jac = self._jac(*self._zq)  # the same value, from the Jacobian's call
         self.jacobian_nonzeros = ca.vec(jac)
@@ -90,29 +106,40 @@ class Derivatives:
     ``grad_f(x, p) -> (f, grad f)``, ``jac_g(x, p) -> (g, dg/dx)``,
     ``hess_lag(x, p, lam_f, lam_g) -> triu(d2 (lam_f f + lam_g . g) / dx2)``."""
 
-    def __init__(self, constraints: list[Part], costs: list[Part], T: int):
+    def __init__(self, constraints: list[Part], costs: list[Part], T: int, rows: list[np.ndarray] | None = None):
+        """``rows``: per constraint, which of its rows (rows x windows, column-major) enter g; default all."""
         self.x, self.p = ca.MX.sym("x", N_Z * T), ca.MX.sym("p", N_PARAMS * T)
         x, p, nx = self.x, self.p, N_Z * T
         self.constraints = [MappedPart(c, T) for c in constraints]
-        self.costs = [MappedPart(c, T) for c in costs]
+        self.costs = [MappedPart(c, T, fold_hessian=True) for c in costs]
+        shared: dict[tuple[int, ...], tuple[ca.MX, ca.MX]] = {}  # parts with the same windows slice x once
         for m in self.constraints + self.costs:
-            m.bind(x, p)
-        sizes = [m.rows * m.n for m in self.constraints]
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+            key = (m.part.window, *m.starts.tolist())
+            m.bind(shared[key] if key in shared else shared.setdefault(key, m.windows(x, p)))
+        rows = rows or [np.ones(m.rows * m.n, bool) for m in self.constraints]
+        kept = [np.flatnonzero(k) for k in rows]
+        offsets = np.concatenate([[0], np.cumsum([len(k) for k in kept])]).astype(int)
         self.n_g = int(offsets[-1])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
 
-        self.g = ca.vertcat(*[ca.vec(m.value) for m in self.constraints])
+        def pick(v: ca.MX, k: np.ndarray) -> ca.MX:
+            return v if len(k) == v.numel() else v[k.tolist()]
+
+        self.g = ca.vertcat(*[pick(ca.vec(m.value), k) for m, k in zip(self.constraints, kept, strict=True)])
         self.terms = ca.vertcat(*[ca.sum2(m.value) for m in self.costs])
         self.f = ca.sum1(self.terms)
 
-        jr = np.concatenate([m.jac_triplets.rows + o for m, o in zip(self.constraints, offsets, strict=False)])
-        jc = np.concatenate([m.jac_triplets.cols for m in self.constraints])
-        jac_sp, where = _ccs(self.n_g, nx, jr, jc)
+        # each Jacobian row belongs to one window: keep the nonzeros of kept rows, renumbered
+        jr, jc, jac_nz = [], [], []
+        for m, k, o in zip(self.constraints, rows, offsets, strict=False):
+            sel = k[m.jac_triplets.rows]
+            jr.append((np.cumsum(k) - 1)[m.jac_triplets.rows[sel]] + o)
+            jc.append(m.jac_triplets.cols[sel])
+            jac_nz.append(pick(m.jacobian_nonzeros, np.flatnonzero(sel)))
+        jac_sp, where = _ccs(self.n_g, nx, np.concatenate(jr), np.concatenate(jc))
         order = np.empty(len(where), dtype=int)
-        order[where] = np.arange(len(where))  # rows are unique per window: a permutation
-        jac_nz = ca.vertcat(*[m.jacobian_nonzeros for m in self.constraints])
-        jac = ca.MX(jac_sp, jac_nz[order.tolist()])
+        order[where] = np.arange(len(where))  # a permutation
+        jac = ca.MX(jac_sp, ca.vertcat(*jac_nz)[order.tolist()])
 
         grad_nz, grad_rows = [], []
         for m in self.costs:
@@ -121,27 +148,44 @@ class Derivatives:
         grad_rows = np.concatenate(grad_rows)
         grad = ca.mtimes(_summation(nx, grad_rows), ca.vertcat(*grad_nz))
 
+        # Lagrangian Hessian: the mapped parts' nonzeros, and lam_f times the quadratic costs' constant ones
         hess_nz, hr, hc = [], [], []
-        for m, o in zip(self.constraints, offsets, strict=False):
-            nz = m.hessian_nonzeros(ca.reshape(lam_g[o:o + m.rows * m.n], m.rows, m.n))
-            if nz is not None:
-                hess_nz.append(nz)
+        for m, k, o in zip(self.constraints, rows, offsets, strict=False):
+            if m.has_hessian:  # left-out rows weigh 0
+                y = _scatter(lam_g, np.where(k, o + np.cumsum(k) - 1, -1))
+                hess_nz.append(m.hessian_nonzeros(ca.reshape(y, m.rows, m.n)))
                 hr.append(m.hess_triplets.rows)
                 hc.append(m.hess_triplets.cols)
+        folded = [m for m in self.costs if m.hessian_coefficients is not None]
         for m in self.costs:
-            nz = m.hessian_nonzeros(ca.repmat(lam_f, 1, m.n))
-            if nz is not None:
-                hess_nz.append(nz)
+            if m.has_hessian:
+                hess_nz.append(m.hessian_nonzeros(ca.repmat(lam_f, 1, m.n)))
                 hr.append(m.hess_triplets.rows)
                 hc.append(m.hess_triplets.cols)
-        hess_sp, where = _ccs(nx, nx, np.concatenate(hr), np.concatenate(hc))
-        hess = ca.MX(hess_sp, ca.mtimes(_summation(hess_sp.nnz(), where), ca.vertcat(*hess_nz)))
+        n_mapped = sum(len(r) for r in hr)
+        hess_sp, where = _ccs(nx, nx, np.concatenate(hr + [m.hess_triplets.rows for m in folded]),
+                              np.concatenate(hc + [m.hess_triplets.cols for m in folded]))
+        hess = ca.mtimes(_summation(hess_sp.nnz(), where[:n_mapped]), ca.vertcat(*hess_nz))
+        if folded:
+            unit = np.concatenate([np.tile(m.hessian_coefficients[:, 0], m.n) for m in folded])
+            hess += lam_f * ca.DM(np.bincount(where[n_mapped:], unit, hess_sp.nnz()))
+        hess = ca.MX(hess_sp, hess)
 
         f_beside = ca.sum1(ca.vertcat(*[ca.sum2(m.value_beside_jacobian) for m in self.costs]))
-        g_beside = ca.vertcat(*[ca.vec(m.value_beside_jacobian) for m in self.constraints])
+        g_beside = ca.vertcat(*[pick(ca.vec(m.value_beside_jacobian), k)
+                                for m, k in zip(self.constraints, kept, strict=True)])
         self.functions = {"grad_f": ca.Function("grad_f", [x, p], [f_beside, grad]),
                           "jac_g": ca.Function("jac_g", [x, p], [g_beside, jac]),
                           "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [hess])}
+
+
+def _scatter(v: ca.MX, index: np.ndarray) -> ca.MX:
+    """w with w_i = v[index_i], 0 where index_i < 0 (a left-out row)."""
+    on = np.flatnonzero(index >= 0)
+    picked = v[index[on].tolist()]
+    if len(on) == len(index):
+        return picked
+    return ca.mtimes(ca.DM(ca.Sparsity(len(index), len(on), list(range(len(on) + 1)), on.tolist()), 1.0), picked)
 
 
 def _summation(n_out: int, targets: np.ndarray) -> ca.DM:

@@ -53,15 +53,23 @@ class Solution:
 
 
 class Problem:
-    """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule."""
+    """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule.
 
-    def __init__(self, ref: Reference, config: DynamicsConfig):
+    Built for any schedule (``schedule=None``), it holds every row; the schedule's bounds free the rows that do
+    not apply (a swinging point's stillness). Built for one ``schedule``, it leaves those rows out: IPOPT
+    carries a free row as an unbounded inequality with its slack in every KKT system, and without them one
+    iteration costs about 10 % less; :meth:`solve` then takes only that schedule.
+    """
+
+    def __init__(self, ref: Reference, config: DynamicsConfig, schedule: np.ndarray | None = None):
         t0 = time.perf_counter()
         T = ref.n_frames
         self.ref, self.config, self.T = ref, config, T
         self.constraints = [make(ref, config) for make in CONSTRAINTS]
         self.costs = [make(ref, config) for make in COSTS]
-        d = Derivatives(self.constraints, self.costs, T)
+        self.schedule = None if schedule is None else np.asarray(schedule, bool).copy()
+        self.rows = None if schedule is None else self._bounded_rows(self.schedule)
+        d = Derivatives(self.constraints, self.costs, T, self.rows)
         self._terms = ca.Function("terms", [d.x, d.p], [d.terms])
         # AMD ordering, no residual check of the KKT solves and no MUMPS scaling: the same iterates and
         # objective on six force-plate files in 16 % less solve time than the automatic ordering, the default
@@ -77,14 +85,23 @@ class Problem:
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0
 
+    def _bounded_rows(self, contacts: np.ndarray) -> list[np.ndarray]:
+        """Per constraint, its rows (rows x windows, column-major) with a finite bound under ``contacts``."""
+        out = []
+        for c in self.constraints:
+            lb, ub = c.bounds(contacts)
+            out.append((np.isfinite(lb) | np.isfinite(ub)).ravel(order="F"))
+        return out
+
     def constraint_bounds(self, contacts: np.ndarray, held: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Rows' bounds for a schedule; rows that only see the first ``held`` (fixed) frames are free."""
         lo, hi = [], []
-        for c in self.constraints:
+        for k, c in enumerate(self.constraints):
             lb, ub = c.bounds(contacts)
             inside = np.asarray(c.starts(self.T)) + c.window <= held
-            lo.append(np.where(inside, -np.inf, lb).ravel(order="F"))
-            hi.append(np.where(inside, np.inf, ub).ravel(order="F"))
+            keep = slice(None) if self.rows is None else self.rows[k]
+            lo.append(np.where(inside, -np.inf, lb).ravel(order="F")[keep])
+            hi.append(np.where(inside, np.inf, ub).ravel(order="F")[keep])
         return np.concatenate(lo), np.concatenate(hi)
 
     def initial_guess(self, ref: Reference, contacts: np.ndarray, params: np.ndarray) -> np.ndarray:
@@ -102,6 +119,9 @@ class Problem:
         ``ref``: another stretch of T frames of the same sequence (default the one built for);
         ``head`` (k, N_Z): the first k frames' variables, held fixed (a window's seam)."""
         ref, T = ref or self.ref, self.T
+        if self.schedule is not None and not np.array_equal(contacts, self.schedule):
+            raise ValueError("this problem was built for one contact schedule and solves only that one; "
+                             "build Problem(ref, config) to solve others")
         t0 = time.perf_counter()
         lbx, ubx = bounds(contacts, self.config, ref.support)
         held = 0 if head is None else len(head)
@@ -111,7 +131,7 @@ class Problem:
         params = ref.params(contacts, self.config.smooth_touchdown)
         q = params.ravel(order="F")
         x0 = self.initial_guess(ref, contacts, params) if warm is None else warm.x
-        kw = {} if warm is None else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
+        kw = {} if warm is None or warm.lam_g.size != lbg.size else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}
         sol = self.solver(x0=np.clip(x0, lbx, ubx), p=q, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **kw)
         stats = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()

@@ -65,6 +65,8 @@ def refine_timing(problem: Problem, sol: Solution, config: DynamicsConfig) -> tu
     """Up to ``timing_rounds`` rounds of moves and warm re-solves; returns the last successful
     solution and the moves made (frame, point, 'grow'/'release', round)."""
     moves: list[dict] = []
+    if config.timing_rounds and problem.schedule is not None:
+        problem = Problem(problem.ref, config)  # one built for any schedule: each round solves new ones
     c0 = sol.contacts
     may_grow, may_release = _edges(c0)
     ref = problem.ref

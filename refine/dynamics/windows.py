@@ -28,9 +28,10 @@ def solve_windows(ref: Reference, config: DynamicsConfig) -> tuple[Solution, Pro
     A window that fails ends the loop: its solution (with IPOPT's status) is returned as is."""
     T = ref.n_frames
     W, starts = layout(T, ref.fps, config.window_s, config.overlap_s)
-    problem = Problem(ref.window(0, W), config)
     if len(starts) == 1:
+        problem = Problem(ref, config, schedule=ref.contacts)
         return problem.solve(ref.contacts), problem
+    problem = Problem(ref.window(0, W), config)  # one problem for every window's schedule
     t0 = time.perf_counter()
     pieces: list[tuple[int, Solution]] = []
     for k, s in enumerate(starts):
