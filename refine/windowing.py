@@ -21,6 +21,12 @@ def window_starts(n_frames: int, window: int, overlap: int) -> list[int]:
 
 
 def layout(n_frames: int, fps: float, window_s: float, overlap_s: float) -> tuple[int, list[int]]:
-    """The window length W in frames (at most ``n_frames``, at least four seams) and the windows' starts."""
+    """The window length W in frames and the windows' starts: as many windows as ``window_s`` needs, each
+    shortened to the least length that still covers ``n_frames`` with the overlap, so no window solves
+    frames twice beyond it (13.5 s in 10 s windows: two of 7.25 s, not two of 10 s)."""
     window = min(n_frames, max(round(window_s * fps), 4 * SEAM_FRAMES))
-    return window, window_starts(n_frames, window, round(overlap_s * fps))
+    overlap = round(overlap_s * fps)
+    k = len(window_starts(n_frames, window, overlap))
+    if k > 1:
+        window = max(-(-(n_frames + (k - 1) * overlap) // k), overlap + SEAM_FRAMES + 1, 4 * SEAM_FRAMES)
+    return window, window_starts(n_frames, window, overlap)
