@@ -5,8 +5,9 @@ contiguous slice of x = vec(Z). Its Jacobian dr/dz_w and the upper triangle of t
 y . r (y: the window's constraint multipliers, or lam_f for a cost) are built symbolically once, on
 the window, and ``map``-ed over all windows. The NLP's sparse matrices are then fixed scatters of
 the windows' nonzeros: the constraint Jacobian a permutation (each row belongs to one window), the
-Lagrangian's Hessian a sparse 0/1 sum (windows overlap). Symbolic work is O(1) in T, numerical
-work O(T). CasADi's whole-problem differentiation cost about 28 ms per frame instead.
+Lagrangian's Hessian a sparse 0/1 sum (windows overlap) plus lam_f times the quadratic costs'
+constant Hessian, summed once. Symbolic work is O(1) in T, numerical work O(T). CasADi's
+whole-problem differentiation cost about 28 ms per frame instead.
 """
 
 from __future__ import annotations

@@ -4,9 +4,10 @@ IPOPT (MUMPS, exact Hessian) through CasADi.
 Each part is one small SX function of a window of frames, differentiated once on that window and
 ``map``-ed over the sequence (:mod:`refine.dynamics.assembly`); the reference and the schedule's
 weights are parameters of the NLP. Every row couples at most four neighbouring frames, so the KKT
-system is banded and one IPOPT iteration costs O(T) (about 0.25 ms per frame, measured). Building
-costs about 1.5 ms per frame. The structure does not depend on the contact schedule (it only sets
-bounds and parameters), so the timing loop re-solves the same compiled problem.
+system is banded and one IPOPT iteration costs O(T) (about 0.13 ms per frame, half of it in MUMPS;
+measured on rajagopal_walk__world, 238 frames). Building costs about 1 ms per frame plus 0.07 s.
+A problem built for any schedule (the timing loop, windows) only takes it through bounds and
+parameters; one built for a single schedule also leaves out the rows it frees (:class:`Problem`).
 Only the angular dynamics ((p - c) x f), heel-toe and reach rows are nonlinear.
 """
 
