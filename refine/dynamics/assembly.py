@@ -62,7 +62,6 @@ class MappedPart:
             self.hessian_coefficients = np.asarray(A(1)).reshape(H.nnz(), 1)
         mapped = H.nnz() and self.hessian_coefficients is None
         self._hess = ca.Function(f"{name}_hess", [z, q, y], [H.nz[:]], CSE).map(self.n) if mapped else None
-        self.has_hessian = self._hess is not None
         base = (self.starts * N_Z)[None, :]
         jr, jc = (np.asarray(a) for a in J.sparsity().get_triplet())
         hr, hc = (np.asarray(a) for a in H.sparsity().get_triplet())
@@ -87,6 +86,11 @@ class MappedPart:
         self.value = self._value(*self._zq)  # (rows, n_windows)
         self.value_beside_jacobian, jac = self._jac(*self._zq)  # the same value, from the Jacobian's call
         self.jacobian_nonzeros = ca.vec(jac)
+
+    @property
+    def has_hessian(self) -> bool:
+        """Whether the Hessian is evaluated on the windows (not zero, not folded into a constant)."""
+        return self._hess is not None
 
     def hessian_nonzeros(self, y: ca.MX) -> ca.MX | None:
         """y: (rows, n_windows) weights of the rows."""
