@@ -109,6 +109,19 @@ def test_the_timing_loop_leaves_a_correct_schedule_alone():
     assert moves == [] and np.array_equal(fixed.contacts, labels)
 
 
+def test_a_problem_built_for_one_schedule_leaves_out_its_free_rows_and_finds_the_same_solution():
+    path, labels, _ = _hop()  # flights: every stillness row is free there
+    ref = _reference(path, labels)
+    generic, specific = Problem(ref, DynamicsConfig()), Problem(ref, DynamicsConfig(), schedule=labels)
+    a, b = generic.solve(labels), specific.solve(labels)
+    assert a.success and b.success
+    assert b.lam_g.size < a.lam_g.size
+    np.testing.assert_allclose(b.forces, a.forces, atol=1e-4 * ref.weight)
+    np.testing.assert_allclose(b.com, a.com, atol=1e-6)
+    with pytest.raises(ValueError, match="one contact schedule"):
+        specific.solve(~labels)
+
+
 @pytest.fixture(scope="module")
 def sample_result():
     motion = refine.load(SAMPLES / "walk_noisy_world.npz")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 from test_dynamics import _reference
 
 from refine.dynamics import DynamicsConfig
@@ -12,7 +13,8 @@ from refine.dynamics.constraints import CONSTRAINTS
 from refine.dynamics.costs import COSTS
 
 
-def test_assembled_jacobian_gradient_and_hessian_match_casadi_on_the_whole_problem():
+@pytest.mark.parametrize("for_schedule", [False, True], ids=["every row", "the schedule's bounded rows"])
+def test_assembled_jacobian_gradient_and_hessian_match_casadi_on_the_whole_problem(for_schedule):
     T = 14
     rng = np.random.default_rng(3)
     path = np.stack([np.linspace(0, 0.3, T), np.zeros(T), 0.02 * np.sin(np.arange(T))], axis=1)
@@ -20,7 +22,13 @@ def test_assembled_jacobian_gradient_and_hessian_match_casadi_on_the_whole_probl
     contacts[5:9, :2] = False  # a left swing: schedule-dependent weights and bounds
     ref = _reference(path, contacts)
     config = DynamicsConfig()
-    d = Derivatives([c(ref, config) for c in CONSTRAINTS], [c(ref, config) for c in COSTS], T)
+    constraints = [c(ref, config) for c in CONSTRAINTS]
+    rows = None
+    if for_schedule:  # as Problem(ref, config, schedule=contacts) builds it: rows with a finite bound only
+        rows = [(np.isfinite(lb) | np.isfinite(ub)).ravel(order="F") for lb, ub in
+                (c.bounds(contacts) for c in constraints)]
+        assert sum(r.sum() for r in rows) < sum(r.size for r in rows)
+    d = Derivatives(constraints, [c(ref, config) for c in COSTS], T, rows)
 
     x = rng.normal(size=d.x.numel())  # a generic point: nonlinear rows have non-zero curvature
     q = ref.params(contacts, config.smooth_touchdown).ravel(order="F")
