@@ -4,10 +4,10 @@
    its COM and carried onto the optimized COM, y_t = c*_t + R(theta_t) (x_k,t - c_k,t) (a rigid
    motion of a constant-length skeleton, so still a valid pose); standing contact points are
    replaced by the optimized ones p*.
-2. Inverse kinematics of the kinematic stage's skeleton to that target, with its planted-foot,
-   floor and smoothness terms (:func:`refine.kinematics.windows.solve_windows`); then again with
-   every joint but the standing points carried by the remaining COM gap c*_t - COM(x_t), so that
-   the shift of step 3 is small (it moves standing feet too).
+2. Inverse kinematics of the kinematic stage's skeleton to that target, frame by frame, with its
+   floor terms (:func:`refine.kinematics.windows.solve_windows`); then again with every joint but
+   the standing points carried by the remaining COM gap c*_t - COM(x_t), so that the shift of
+   step 3 is small (it moves standing feet too).
 3. Each frame is translated by c*_t - COM(x_t): the body model's COM is then exactly c* (COM is
    linear in a rigid translation), so the optimized forces are the ones that make this motion's
    COM obey m c'' = sum f + m g. The foot gap that remains is reported.
@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -29,10 +30,13 @@ from .problem import Solution
 from .reference import Reference
 
 IK_CONFIG = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, height_weight=0.0, max_iterations=15,
-                             tolerance=3e-3)
+                             tolerance=3e-3, smooth_cutoff_hz=math.inf, planted_speed_mps=math.inf)
 # the target's place, heights included, as firm as its shape; stopped at a 0.3 % cost decrease: on the 32
 # force-plate files the same foot gap (0.54 mm) and COM gap (0.36 -> 0.37 mm) as at 1e-3, in 3 % less dynamics
-# time (1e-4 cost 20 % more than 1e-3 for the same gaps)
+# time (1e-4 cost 20 % more than 1e-3 for the same gaps). No smooth or planted term: the target is smooth and its
+# standing points still, and without them each frame is its own small problem (a block-diagonal LM system): on the
+# 8 forceplate + 8 noisy world files the mean foot gap 0.49 -> 0.25 mm, COM gap before the shift 0.34 -> 0.10 mm,
+# dynamics skate 0.18 -> 0.00 %, W-MPJPE within 0.5 mm, 5 % less dynamics time
 STANCE_POINT_WEIGHT = 10.0  # standing points within ~0.5 mm of p* (3: 2.5 mm)
 COM_PASSES = 2  # a second IK carried by the first one's COM gap: the final shift shrinks ~3x
 COM_PASS_ITERATIONS = 1  # the second moves the joints by the first's sub-millimetre COM gap: one step does it

@@ -28,7 +28,8 @@ with b the displacement of u per unit of unknown i and k(i) its lever column. Th
 G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left is rank one per
 point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n.
 Ordered so that unknowns of bones sharing a joint sit close together, frame after frame, J'J is banded with
-bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T).
+bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T). Without the smooth and planted
+terms (the dynamics' full-body recovery) frames do not couple and the band is one frame wide: 36.
 
 The tangent step is a linearization: it holds for small turns of a bone. A frame whose step would turn any
 bone by more than ``max_turn_rad`` has its whole step scaled down to that turn (a trust region per frame), so
@@ -290,6 +291,9 @@ class _Linearization:
         bases[:, PAIR_Q.ravel()] = (self.pairs / n[..., None]).reshape(T, 2 * N_DIRS, 3)  # dx/dd = L P / |d|
         self.g = _normal_equations(lever, gram, bases, x, r[:-1], terms, wt, band)
         self.band, self.work = band, work
+        # frames couple only through the smooth and planted terms: without them J'J is block diagonal and its
+        # band is one frame's unknowns wide
+        self.kd = band.shape[1] - 1 if wt.smooth or wt.planted.any() else N_Q - 1
         self.held = terms.held
         self.gauge = r[-1]  # |d| - 1: its gradient is radial
         # diag(J'J) in q's own (Cartesian) coordinates, for the Marquardt scaling
@@ -319,7 +323,8 @@ class _Linearization:
             self.work[: self.held * N_Q] = 0.0
             self.work[: self.held * N_Q, 0] = 1.0
             rhs[: self.held] = 0.0
-        e = solveh_banded(self.work.T, rhs.ravel(), lower=True, overwrite_ab=True, check_finite=False)
+        e = solveh_banded(self.work[:, :self.kd + 1].T, rhs.ravel(), lower=True, overwrite_ab=True,
+                          check_finite=False)
         e = e.reshape(T, N_Q)
         tangent = e[:, PAIR_Q]
         radial = -(self.gauge + (a * tangent).sum(axis=2)) / c
