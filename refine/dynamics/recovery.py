@@ -35,7 +35,7 @@ IK_CONFIG = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, height_weig
 # force-plate files the same foot gap (0.54 mm) and COM gap (0.36 -> 0.37 mm) as at 1e-3, in 3 % less dynamics
 # time (1e-4 cost 20 % more than 1e-3 for the same gaps). No smooth or planted term: the target is smooth and its
 # standing points still, and without them each frame is its own small problem (a block-diagonal LM system): on the
-# 8 forceplate + 8 noisy world files the mean foot gap 0.49 -> 0.25 mm, COM gap before the shift 0.34 -> 0.10 mm,
+# 8 forceplate + 8 noisy world files the mean foot gap 0.49 -> 0.28 mm, COM gap before the shift 0.34 -> 0.11 mm,
 # dynamics skate 0.18 -> 0.00 %, W-MPJPE within 0.5 mm, 5 % less dynamics time
 STANCE_POINT_WEIGHT = 10.0  # standing points within ~0.5 mm of p* (3: 2.5 mm)
 COM_PASSES = 2  # a second IK carried by the first one's COM gap: the final shift shrinks ~3x
