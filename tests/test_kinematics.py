@@ -207,3 +207,25 @@ def test_windowed_fit_is_one_seamless_motion_close_to_the_whole_sequence_fit():
     assert truth_err[0] < 1.1 * truth_err[1]
     pelvis_relative = np.linalg.norm((x - x[:, [IDX["pelvis"]]]) - (y - y[:, [IDX["pelvis"]]]), axis=-1)
     assert pelvis_relative.mean() < 0.003
+
+
+def test_without_terms_that_couple_frames_the_step_is_solved_one_frame_wide_and_equals_the_full_band():
+    """The full-body recovery's IK has no smooth or planted term: J'J is block diagonal and the LM factorizes a
+    band one frame wide; the step must be the full band's."""
+    motion, feet = synthetic_walk(fps=100.0)
+    x = motion.joints
+    skel = Skeleton.from_joints(x)
+    config = KinematicsConfig(sigma_data_m=0.01, absolute_weight=1.0, smooth_cutoff_hz=np.inf,
+                              planted_speed_mps=np.inf)
+    labels = np.repeat(feet, 2, axis=1)
+    terms = Terms(x + 0.01, np.ones(x.shape[:2]), False, motion.fps, labels, np.array([0.0, 0.0, 1.0]),
+                  np.zeros(3), config)
+    lever, wt = skel.lever(), _Weights.of(terms)
+    band = np.empty((len(x) * N_Q, _bandwidth(lever) + 1))
+    q = skel.initial_params(x)
+    xx, r, _ = _evaluate(lever, q, terms, wt)
+    system = _Linearization(lever, _isotropic_gram(lever, wt), q, xx, r, terms, wt, band, np.empty_like(band))
+    assert system.kd == N_Q - 1 < band.shape[1] - 1
+    narrow = system.step(1e-3)
+    system.kd = band.shape[1] - 1
+    np.testing.assert_allclose(narrow, system.step(1e-3), atol=1e-12)
