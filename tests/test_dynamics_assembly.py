@@ -11,6 +11,7 @@ from refine.dynamics import DynamicsConfig
 from refine.dynamics.assembly import Derivatives
 from refine.dynamics.constraints import CONSTRAINTS
 from refine.dynamics.costs import COSTS
+from refine.dynamics.problem import bounded_rows
 
 
 @pytest.mark.parametrize("for_schedule", [False, True], ids=["every row", "the schedule's bounded rows"])
@@ -24,9 +25,8 @@ def test_assembled_jacobian_gradient_and_hessian_match_casadi_on_the_whole_probl
     config = DynamicsConfig()
     constraints = [c(ref, config) for c in CONSTRAINTS]
     rows = None
-    if for_schedule:  # as Problem(ref, config, schedule=contacts) builds it: rows with a finite bound only
-        rows = [(np.isfinite(lb) | np.isfinite(ub)).ravel(order="F") for lb, ub in
-                (c.bounds(contacts) for c in constraints)]
+    if for_schedule:  # as Problem(ref, config, schedule=contacts) builds it
+        rows = bounded_rows(constraints, contacts)
         assert sum(r.sum() for r in rows) < sum(r.size for r in rows)
     d = Derivatives(constraints, [c(ref, config) for c in COSTS], T, rows)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from .assembly import Derivatives
 from .config import DynamicsConfig
-from .constraints import CONSTRAINTS
+from .constraints import CONSTRAINTS, Constraint
 from .costs import COSTS
 from .reference import POINTS_K, Reference
 from .variables import bounds, pack, unpack
@@ -53,6 +53,15 @@ class Solution:
         return self.report.get("status") in OK_STATUSES
 
 
+def bounded_rows(constraints: list[Constraint], contacts: np.ndarray) -> list[np.ndarray]:
+    """Per constraint, its rows (rows x windows, column-major) with a finite bound under ``contacts``."""
+    out = []
+    for c in constraints:
+        lb, ub = c.bounds(contacts)
+        out.append((np.isfinite(lb) | np.isfinite(ub)).ravel(order="F"))
+    return out
+
+
 class Problem:
     """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule.
 
@@ -69,7 +78,7 @@ class Problem:
         self.constraints = [make(ref, config) for make in CONSTRAINTS]
         self.costs = [make(ref, config) for make in COSTS]
         self.schedule = None if schedule is None else np.asarray(schedule, bool).copy()
-        self.rows = None if schedule is None else self._bounded_rows(self.schedule)
+        self.rows = None if schedule is None else bounded_rows(self.constraints, self.schedule)
         d = Derivatives(self.constraints, self.costs, T, self.rows)
         self._terms = ca.Function("terms", [d.x, d.p], [d.terms])
         # AMD ordering, no residual check of the KKT solves and no MUMPS scaling: the same iterates and
@@ -85,14 +94,6 @@ class Problem:
                 "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0
-
-    def _bounded_rows(self, contacts: np.ndarray) -> list[np.ndarray]:
-        """Per constraint, its rows (rows x windows, column-major) with a finite bound under ``contacts``."""
-        out = []
-        for c in self.constraints:
-            lb, ub = c.bounds(contacts)
-            out.append((np.isfinite(lb) | np.isfinite(ub)).ravel(order="F"))
-        return out
 
     def constraint_bounds(self, contacts: np.ndarray, held: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Rows' bounds for a schedule; rows that only see the first ``held`` (fixed) frames are free."""
