@@ -155,9 +155,11 @@ class Derivatives:
 
         # Lagrangian Hessian: the mapped parts' nonzeros, and lam_f times the quadratic costs' constant ones
         hess_nz, hr, hc = [], [], []
-        for m, k, o in zip(self.constraints, rows, offsets, strict=False):
-            if m.has_hessian:  # left-out rows weigh 0
-                y = _scatter(lam_g, np.where(k, o + np.cumsum(k) - 1, -1))
+        for m, k, o in zip(self.constraints, kept, offsets, strict=False):
+            if m.has_hessian:
+                y = lam_g[o:o + len(k)]  # a part's kept rows are contiguous in g
+                if len(k) < m.rows * m.n:  # left-out rows weigh 0
+                    y = ca.mtimes(_summation(m.rows * m.n, k), y)
                 hess_nz.append(m.hessian_nonzeros(ca.reshape(y, m.rows, m.n)))
                 hr.append(m.hess_triplets.rows)
                 hc.append(m.hess_triplets.cols)
@@ -182,15 +184,6 @@ class Derivatives:
         self.functions = {"grad_f": ca.Function("grad_f", [x, p], [f_beside, grad]),
                           "jac_g": ca.Function("jac_g", [x, p], [g_beside, jac]),
                           "hess_lag": ca.Function("hess_lag", [x, p, lam_f, lam_g], [hess])}
-
-
-def _scatter(v: ca.MX, index: np.ndarray) -> ca.MX:
-    """w with w_i = v[index_i], 0 where index_i < 0 (a left-out row)."""
-    on = np.flatnonzero(index >= 0)
-    picked = v[index[on].tolist()]
-    if len(on) == len(index):
-        return picked
-    return ca.mtimes(ca.DM(ca.Sparsity(len(index), len(on), list(range(len(on) + 1)), on.tolist()), 1.0), picked)
 
 
 def _summation(n_out: int, targets: np.ndarray) -> ca.DM:

@@ -63,10 +63,9 @@ def _releases(sol: Solution, config: DynamicsConfig) -> np.ndarray:
 
 def refine_timing(problem: Problem, sol: Solution, config: DynamicsConfig) -> tuple[Solution, list[dict]]:
     """Up to ``timing_rounds`` rounds of moves and warm re-solves; returns the last successful
-    solution and the moves made (frame, point, 'grow'/'release', round)."""
+    solution and the moves made (frame, point, 'grow'/'release', round). ``problem`` must be built for
+    any schedule (``Problem(ref, config)``): each round solves new ones."""
     moves: list[dict] = []
-    if config.timing_rounds and problem.schedule is not None:
-        problem = Problem(problem.ref, config)  # one built for any schedule: each round solves new ones
     c0 = sol.contacts
     may_grow, may_release = _edges(c0)
     ref = problem.ref

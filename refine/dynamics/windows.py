@@ -28,8 +28,8 @@ def solve_windows(ref: Reference, config: DynamicsConfig) -> tuple[Solution, Pro
     A window that fails ends the loop: its solution (with IPOPT's status) is returned as is."""
     T = ref.n_frames
     W, starts = layout(T, ref.fps, config.window_s, config.overlap_s)
-    if len(starts) == 1:
-        problem = Problem(ref, config, schedule=ref.contacts)
+    if len(starts) == 1:  # built for its schedule, unless the timing loop will re-solve others
+        problem = Problem(ref, config, schedule=None if config.timing_rounds else ref.contacts)
         return problem.solve(ref.contacts), problem
     problem = Problem(ref.window(0, W), config)  # one problem for every window's schedule
     t0 = time.perf_counter()
