@@ -85,13 +85,16 @@ class Problem:
         # objective on six force-plate files in 16 % less solve time than the automatic ordering, the default
         # check and scaling. The kinematic start is near the solution, so the barrier starts small and falls
         # monotonically (the adaptive rule probes several mu per iteration): 13 % less on the same files,
-        # objectives within 1e-4 relative
+        # objectives within 1e-4 relative. No least-squares start of the constraint multipliers (IPOPT discarded it
+        # anyway: same iterates) and no nlp_grad (CasADi builds it by reverse AD of f and g, 60 ms, for lam_p, which
+        # is not asked for): on the 8 forceplate + 8 noisy world files the same iterations and forces, dynamics
+        # 0.355 -> 0.328 s/s
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
                           "mu_strategy": "monotone", "mu_init": 1e-3, "mumps_pivot_order": 0,
-                          "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes"},
-                **d.functions, "calc_lam_p": False,
-                "print_time": False}
+                          "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes",
+                          "constr_mult_init_max": 0.0},
+                **d.functions, "calc_lam_p": False, "no_nlp_grad": True, "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0
 
