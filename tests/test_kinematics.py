@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import SAMPLES, shared_path
@@ -14,7 +16,16 @@ from refine.contacts.labels import split_heel_toe
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
-from refine.kinematics.solve import N_Q, Terms, _bandwidth, _evaluate, _isotropic_gram, _Linearization, _Weights
+from refine.kinematics.solve import (
+    N_Q,
+    Terms,
+    _bandwidth,
+    _evaluate,
+    _isotropic_gram,
+    _Linearization,
+    _Weights,
+    frames_reached,
+)
 from refine.metrics.accuracy import joint_errors
 from refine.metrics.forces import implied_force
 from refine.signal import lowpass
@@ -141,12 +152,15 @@ def test_noisy_sample_improves_on_every_foot_figure(tmp_path):
     assert after["implied_grf_max_pct_bw"] < 0.2 * before["implied_grf_max_pct_bw"]
 
 
-@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk"),
-                         [(8, False, True, 3), (6, True, True, 32), (7, False, False, 2)])
-def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, monkeypatch):
+@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz"),
+                         [(8, False, True, 3, 6.0), (6, True, True, 32, 6.0), (7, False, False, 2, 6.0),
+                          (8, False, True, 3, np.inf)])
+def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, cutoff_hz,
+                                                                     monkeypatch):
     """The step built blockwise (tangent-radial split, J'J without J, banded Cholesky, assembled ``chunk`` frames
-    at a time) is the step of the dense LM system (J'J + mu diag(J'J) + 1e-9) dq = -J'r, with J by central
-    differences of every residual (the gauge too)."""
+    at a time, in the band the terms reach: three frames with the smooth term, two without it) is the step of the
+    dense LM system (J'J + mu diag(J'J) + 1e-9) dq = -J'r, with J by central differences of every residual (the
+    gauge too)."""
     monkeypatch.setattr(solve, "CHUNK", chunk)
     rng = np.random.default_rng(frames)
     walk, feet = synthetic_walk(60.0, seconds=1.0)
@@ -155,7 +169,8 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     normal = np.array([0.05, -0.02, 1.0]) / np.linalg.norm([0.05, -0.02, 1.0])
     contacts = split_heel_toe(walk, feet)[20: 20 + frames]
     terms = Terms(y, rng.uniform(0.2, 1.0, y.shape[:2]), root_relative, 60.0, contacts,
-                  normal if floor else None, np.array([0.0, 0.0, 0.03]) if floor else None)
+                  normal if floor else None, np.array([0.0, 0.0, 0.03]) if floor else None,
+                  KinematicsConfig(smooth_cutoff_hz=cutoff_hz))
     q = skel.initial_params(_noisy(walk, 0.03, seed=1).joints[20: 20 + frames])
     q[:, 3:] *= rng.uniform(0.9, 1.1, q[:, 3:].shape)  # directions off unit length: the gauge is live
     lever, wt = skel.lever(), _Weights.of(terms)
@@ -167,8 +182,10 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     jac = np.stack([(residuals(q.ravel() + h * e) - residuals(q.ravel() - h * e)) / (2 * h)
                     for e in np.eye(q.size)], axis=1)
     x, r, _ = _evaluate(lever, q, terms, wt)
-    band = np.empty((frames * N_Q, _bandwidth(lever) + 1))
-    system = _Linearization(lever, _isotropic_gram(lever, wt), q, x, r, terms, wt, band, np.empty_like(band))
+    reach = frames_reached(wt)
+    assert reach == (3 if np.isfinite(cutoff_hz) else 2)
+    band = np.empty((frames * N_Q, _bandwidth(lever, reach) + 1))
+    system = _Linearization(lever, _isotropic_gram(lever, wt, reach), q, x, r, terms, wt, band, np.empty_like(band))
     jtj = jac.T @ jac
     for mu in (1e-3, 1.0):
         dense = -np.linalg.solve(jtj + mu * np.diag(np.diag(jtj)) + 1e-9 * np.eye(q.size), jac.T @ residuals(q.ravel()))
@@ -210,8 +227,8 @@ def test_windowed_fit_is_one_seamless_motion_close_to_the_whole_sequence_fit():
 
 
 def test_without_terms_that_couple_frames_the_step_is_solved_one_frame_wide_and_equals_the_full_band():
-    """The full-body recovery's IK has no smooth or planted term: J'J is block diagonal and the LM factorizes a
-    band one frame wide; the step must be the full band's."""
+    """The full-body recovery's IK has no smooth or planted term: J'J is block diagonal, and the LM builds and
+    factorizes a band one frame wide; the step must be the full three-frame band's."""
     motion, feet = synthetic_walk(fps=100.0)
     x = motion.joints
     skel = Skeleton.from_joints(x)
@@ -221,11 +238,14 @@ def test_without_terms_that_couple_frames_the_step_is_solved_one_frame_wide_and_
     terms = Terms(x + 0.01, np.ones(x.shape[:2]), False, motion.fps, labels, np.array([0.0, 0.0, 1.0]),
                   np.zeros(3), config)
     lever, wt = skel.lever(), _Weights.of(terms)
-    band = np.empty((len(x) * N_Q, _bandwidth(lever) + 1))
+    assert frames_reached(wt) == 1 and frames_reached(_Weights.of(dataclasses.replace(
+        terms, config=dataclasses.replace(config, planted_speed_mps=0.02)))) == 2
     q = skel.initial_params(x)
     xx, r, _ = _evaluate(lever, q, terms, wt)
-    system = _Linearization(lever, _isotropic_gram(lever, wt), q, xx, r, terms, wt, band, np.empty_like(band))
-    assert system.kd == N_Q - 1 < band.shape[1] - 1
-    narrow = system.step(1e-3)
-    system.kd = band.shape[1] - 1
-    np.testing.assert_allclose(narrow, system.step(1e-3), atol=1e-12)
+    steps = []
+    for frames in (1, 3):
+        band = np.empty((len(x) * N_Q, _bandwidth(lever, frames) + 1))
+        gram = _isotropic_gram(lever, wt, frames)
+        steps.append(_Linearization(lever, gram, q, xx, r, terms, wt, band, np.empty_like(band)).step(1e-3))
+        assert band.shape[1] == (N_Q if frames == 1 else _bandwidth(lever) + 1)
+    np.testing.assert_allclose(steps[0], steps[1], atol=1e-12)

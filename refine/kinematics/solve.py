@@ -29,7 +29,8 @@ G = lever' W lever (W: joint weights of each frame pair), formed once per solve;
 point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n.
 Ordered so that unknowns of bones sharing a joint sit close together, frame after frame, J'J is banded with
 bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T). Without the smooth and planted
-terms (the dynamics' full-body recovery) frames do not couple and the band is one frame wide: 36.
+terms (the dynamics' full-body recovery) frames do not couple: J'J is built and factorized one frame block at
+a time, its band one frame wide (36).
 
 The tangent step is a linearization: it holds for small turns of a bone. A frame whose step would turn any
 bone by more than ``max_turn_rad`` has its whole step scaled down to that turn (a trust region per frame), so
@@ -194,10 +195,16 @@ def _second_difference_gram(T: int) -> list[np.ndarray]:
     return gram
 
 
-def _isotropic_gram(lever: np.ndarray, wt: _Weights) -> np.ndarray:
-    """G_t,t+d[k(i), k(i')] as a row band (T, N_Q, 3 N_Q), [t, i, N_Q d + i'] for d = 0, 1, 2: the u-space
-    Hessian of the terms that weigh x, y, z alike, expanded to the unknowns. These are shape, place, smooth and
-    the isotropic part of planted (its horizontal projector is I - e_z e_z')."""
+def frames_reached(wt: _Weights) -> int:
+    """How many frames a row of J'J reaches, its own included: 3 with the smooth term (t .. t+2), 2 with only
+    the planted one, 1 (block diagonal) with neither, as in the full-body recovery's IK."""
+    return 3 if wt.smooth else 2 if wt.planted.any() else 1
+
+
+def _isotropic_gram(lever: np.ndarray, wt: _Weights, frames: int = 3) -> np.ndarray:
+    """G_t,t+d[k(i), k(i')] as a row band (T, N_Q, frames N_Q), [t, i, N_Q d + i'] for d < ``frames`` (at least
+    :func:`frames_reached`): the u-space Hessian of the terms that weigh x, y, z alike, expanded to the unknowns.
+    These are shape, place, smooth and the isotropic part of planted (its horizontal projector is I - e_z e_z')."""
     T = len(wt.shape)
     rel = lever - lever[PELVIS]  # x_tj - x_t,pelvis = rel_j u_t
     lev, rel = lever[:, GROUP], rel[:, GROUP]
@@ -209,22 +216,26 @@ def _isotropic_gram(lever: np.ndarray, wt: _Weights) -> np.ndarray:
     smooth = wt.smooth**2 * lev.T @ lev
     diff = _second_difference_gram(T)
     planted = np.concatenate([wt.planted, np.zeros((1, len(FOOT)))]) ** 2  # step t -> t+1, none after the last
-    gram = np.zeros((T, N_Q, 3 * N_Q))
+    gram = np.zeros((T, N_Q, frames * N_Q))
     for a in range(0, T, CHUNK):
         b = min(a + CHUNK, T)
         own = wt.shape[a:b] ** 2 @ rel2 + wt.place[a:b] ** 2 @ lev2 + wt.stay[a:b] @ foot2
         gram[a:b, :, :N_Q] = own.reshape(-1, N_Q, N_Q)
-        gram[a:b, :, N_Q: 2 * N_Q] = -(planted[a:b] @ foot2).reshape(-1, N_Q, N_Q)
-        for d, g in enumerate(diff):
+        if frames > 1:
+            gram[a:b, :, N_Q: 2 * N_Q] = -(planted[a:b] @ foot2).reshape(-1, N_Q, N_Q)
+        for d, g in enumerate(diff[:frames]):
             gram[a: min(b, len(g)), :, N_Q * d: N_Q * (d + 1)] += g[a:b, None, None] * smooth
     return gram
 
 
-def _bandwidth(lever: np.ndarray) -> int:
-    """Lower bandwidth of J'J over frame-major unknowns: frame t couples with t + 2 where bones share a joint."""
+def _bandwidth(lever: np.ndarray, frames: int = 3) -> int:
+    """Lower bandwidth of J'J over frame-major unknowns: frame t couples with t + frames - 1 where bones share a
+    joint (one frame: its own unknowns only)."""
+    if frames == 1:
+        return N_Q - 1
     used = (lever[:, GROUP] != 0).astype(float)
     i, j = np.nonzero(used.T @ used)
-    return 2 * N_Q + int(np.max(j - i))
+    return (frames - 1) * N_Q + int(np.max(j - i))
 
 
 def _tangent_pairs(dh: np.ndarray) -> np.ndarray:
@@ -241,7 +252,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
     that move u along ``bases`` (T, N_Q, 3). J'J goes to ``out`` (T N_Q, kd + 1) in LAPACK's lower band storage,
     transposed: out[(t, i), k] = J'J_(t,i),(t,i)+k. It is built frame block by frame block as a row band,
     row[t, i, N_Q d + i'] = J'J_(t,i),(t+d,i') for d = 0, 1, 2, then sheared into place."""
-    T, kd = len(bases), out.shape[1] - 1
+    T, kd, frames = len(bases), out.shape[1] - 1, gram.shape[2] // N_Q
     bt = np.concatenate([bases.transpose(0, 2, 1), np.zeros((2, 3, N_Q))])  # frames past the end move nothing
     # the anisotropic rest of the foot terms: rank one along e_z (planted) and n (on floor, above), on the
     # unknowns that move the feet (a leading block of the layout)
@@ -255,19 +266,20 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
     R, W = np.concatenate(rows, axis=1), np.concatenate(weights, axis=1)
     heights = wt.height.any()  # the heights: rank one along n per joint, on all unknowns
     lift_of, up = lever[:, GROUP], _up(terms)  # (J, N_Q): d x_tj / du per unknown's lever column
-    row = np.zeros((CHUNK, N_Q, N_Q + kd))  # columns past 3 N_Q stay zero
+    row = np.zeros((CHUNK, N_Q, N_Q + kd))  # columns past frames x N_Q stay zero
     for a in range(0, T, CHUNK):
         b = min(a + CHUNK, T)
         blk = row[: b - a]
-        ahead = np.concatenate([bt[a:b], bt[a + 1: b + 1], bt[a + 2: b + 2]], axis=2)  # frames t, t+1, t+2
-        np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : 3 * N_Q])
+        ahead = np.concatenate([bt[a + d: b + d] for d in range(frames)], axis=2)  # frames t .. t + frames - 1
+        np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : frames * N_Q])
         blk[:, :LEGS, :LEGS] += (R[a:b] * W[a:b, :, None]).transpose(0, 2, 1) @ R[a:b]
         if heights:
             lift = lift_of * (bases[a:b] @ up)[:, None]  # (frames, J, N_Q): d(n . x_tj)/de
             blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
-        nxt = min(b + 1, T)
-        blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += ((vertical[a: nxt - 1] * wt.planted[a: nxt - 1, :, None] ** 2)
-                                                        .transpose(0, 2, 1) @ vertical[a + 1: nxt])
+        if frames > 1:  # planted: t with t + 1
+            nxt = min(b + 1, T)
+            blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += (
+                (vertical[a: nxt - 1] * wt.planted[a: nxt - 1, :, None] ** 2).transpose(0, 2, 1) @ vertical[a + 1: nxt])
         s = blk.strides
         out[a * N_Q: b * N_Q].reshape(b - a, N_Q, kd + 1)[:] = np.lib.stride_tricks.as_strided(
             blk, shape=(b - a, N_Q, kd + 1), strides=(s[0], s[1] + s[2], s[2]))
@@ -291,9 +303,7 @@ class _Linearization:
         bases[:, PAIR_Q.ravel()] = (self.pairs / n[..., None]).reshape(T, 2 * N_DIRS, 3)  # dx/dd = L P / |d|
         self.g = _normal_equations(lever, gram, bases, x, r[:-1], terms, wt, band)
         self.band, self.work = band, work
-        # frames couple only through the smooth and planted terms: without them J'J is block diagonal and its
-        # band is one frame's unknowns wide
-        self.kd = band.shape[1] - 1 if wt.smooth or wt.planted.any() else N_Q - 1
+        self.kd = band.shape[1] - 1
         self.held = terms.held
         self.gauge = r[-1]  # |d| - 1: its gradient is radial
         # diag(J'J) in q's own (Cartesian) coordinates, for the Marquardt scaling
@@ -364,8 +374,9 @@ def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[n
     status)."""
     lever = skel.lever()
     wt = _Weights.of(terms)
-    gram = _isotropic_gram(lever, wt)
-    band = np.empty((len(q0) * N_Q, _bandwidth(lever) + 1))
+    frames = frames_reached(wt)  # without smooth and planted terms J'J is block diagonal: one frame wide
+    gram = _isotropic_gram(lever, wt, frames)
+    band = np.empty((len(q0) * N_Q, _bandwidth(lever, frames) + 1))
     work = np.empty_like(band)
     q = q0.copy()
     x, r, cost = _evaluate(lever, q, terms, wt)
