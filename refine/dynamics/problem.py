@@ -5,7 +5,7 @@ Each part is one small SX function of a window of frames, differentiated once on
 ``map``-ed over the sequence (:mod:`refine.dynamics.assembly`); the reference and the schedule's
 weights are parameters of the NLP. Every row couples at most four neighbouring frames, so the KKT
 system is banded and one IPOPT iteration costs O(T) (about 0.13 ms per frame, half of it in MUMPS;
-measured on rajagopal_walk__world, 238 frames). Building costs about 1 ms per frame plus 0.07 s.
+measured on rajagopal_walk__world, 238 frames). Building costs about 0.6 ms per frame plus 0.08 s.
 A problem built for any schedule (the timing loop, windows) only takes it through bounds and
 parameters; one built for a single schedule also leaves out the rows it frees (:class:`Problem`).
 Only the angular dynamics ((p - c) x f), heel-toe and reach rows are nonlinear.
