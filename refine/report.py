@@ -42,6 +42,7 @@ METRICS: dict[str, tuple[str, str, str | None]] = {
     "w_mpjpe_sim_mm": ("W-MPJPE (similarity)", "mm, one similarity alignment", "low"),
     "pa_mpjpe_mm": ("PA-MPJPE", "mm, per-frame Procrustes", "low"),
     "feet_error_mm": ("Feet error", "mm, heel and toe points", "low"),
+    "floor_normal_error_deg": ("Floor normal error", "deg from the truth's up, after the rigid alignment", "low"),
     "bone_error_pct": ("Bone length error", "% of the truth's, mean over bones", "low"),
     "bone_error_sim_max_pct": ("Worst bone length (one scale)", "% after one scale common to all bones", "low"),
     "vgrf_total_rmse_pct_bw": ("Total vertical GRF RMSE", "% body weight vs force plates", "low"),

@@ -89,6 +89,22 @@ def test_joint_errors_zero_on_truth_and_mm_on_offset():
     assert e["w_mpjpe_mm"] == pytest.approx((18 + 18 * 1) / 19, abs=0.05)
 
 
+def test_floor_normal_error_is_measured_after_the_rigid_alignment():
+    """A walk turned 3 degrees about x (and shifted) stands on a floor whose normal turned with it: that normal is
+    0 degrees from the truth's up once the alignment turns it back, and the untilted +Z is 3 degrees off."""
+    j = np.load(SAMPLES / "walk_truth.npz")["joints"].astype(float)
+    mask, feet = np.ones(19, bool), np.array([n.endswith(("heel", "toe")) for n in CANONICAL_JOINTS])
+    a = np.radians(3.0)
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    tilted = j @ R.T + [0.3, -1.0, 0.05]
+    turned = joint_errors(tilted, j, mask, feet, R @ [0.0, 0.0, 1.0])
+    assert turned["w_mpjpe_mm"] == pytest.approx(0, abs=1e-6)
+    assert turned["floor_normal_error_deg"] == pytest.approx(0, abs=1e-6)
+    level = joint_errors(tilted, j, mask, feet, np.array([0.0, 0.0, 2.0]))  # any length: the normal is normalised
+    assert level["floor_normal_error_deg"] == pytest.approx(3.0)
+    assert "floor_normal_error_deg" not in joint_errors(tilted, j, mask, feet)
+
+
 def test_bone_errors_separate_one_scale_from_wrong_proportions():
     j = np.load(SAMPLES / "walk_truth.npz")["joints"].astype(float)
     assert bone_errors(j, j, CANONICAL_JOINTS)["bone_error_pct"] == pytest.approx(0, abs=1e-9)

@@ -26,8 +26,9 @@ REMPE = {
     "runtime": "30-60 minutes for a 2 s clip (as quoted in issue 6)",
 }
 REMPE_GROUPS = ("forceplate_noisy", "mediapipe33")
-APPENDIX = ("w_mpjpe_mm", "float_pct", "skate_pct", "penetration_pct", "ballistic_pct_bw", "vgrf_left_rmse_pct_bw",
-            "vgrf_right_rmse_pct_bw", "contact_f1_left", "contact_f1_right")
+APPENDIX = ("w_mpjpe_mm", "w_mpjpe_sim_mm", "floor_normal_error_deg", "float_pct", "skate_pct", "penetration_pct",
+            "ballistic_pct_bw", "vgrf_left_rmse_pct_bw", "vgrf_right_rmse_pct_bw", "contact_f1_left",
+            "contact_f1_right")
 
 
 def fmt(v: Any, digits: int | None = None) -> str:

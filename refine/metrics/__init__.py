@@ -40,7 +40,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
     if truth.joints.shape[0] != motion.n_frames:
         raise ValueError(f"truth has {truth.joints.shape[0]} frames, the motion {motion.n_frames}")
     both = truth.present & motion.measured()
-    out.update(joint_errors(motion.joints, truth.joints, both, FEET_MASK))
+    out.update(joint_errors(motion.joints, truth.joints, both, FEET_MASK, floor.normal))
     out.update(bone_errors(np.where(both[:, None], motion.joints, np.nan), truth.joints, CANONICAL_JOINTS))
     if truth.contact is not None:
         tc, ok = truth.contact, truth.contact_valid

@@ -9,24 +9,31 @@ import numpy as np
 from ..body import estimate_bone_lengths
 
 
-def align(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
-    """Apply to ``src`` (N, 3) the rigid (or similarity) map that best fits it to ``dst`` (Umeyama).
-
-    min over R, t (and s) of sum |s R src_i + t - dst_i|^2; R a proper rotation.
-    """
+def similarity(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
+    """(s, R, t) minimising sum |s R src_i + t - dst_i|^2 over points (N, 3) (Umeyama); R a proper rotation,
+    s = 1 unless ``scale``."""
     mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
     a, b = src - mu_s, dst - mu_d
     U, S, Vt = np.linalg.svd(b.T @ a)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     R = U @ D @ Vt
     s = float(np.trace(np.diag(S) @ D) / np.sum(a * a)) if scale else 1.0
-    return s * a @ R.T + mu_d
+    return s, R, mu_d - s * mu_s @ R.T
 
 
-def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: np.ndarray) -> dict[str, float]:
+def align(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
+    """``src`` (N, 3) under the rigid (or similarity) map that best fits it to ``dst`` (:func:`similarity`)."""
+    s, R, t = similarity(src, dst, scale)
+    return s * src @ R.T + t
+
+
+def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: np.ndarray,
+                 floor_normal: np.ndarray | None = None) -> dict[str, float]:
     """W-MPJPE (one rigid alignment of the whole sequence), its similarity variant, PA-MPJPE
     (per-frame similarity alignment) and the feet error, in millimetres, over ``joints`` (mask (J,)).
-    Frames where the truth is not finite for those joints are left out.
+    Frames where the truth is not finite for those joints are left out. With ``floor_normal`` (the floor
+    fitted in pred's frame), also its angle in degrees from the truth's up (+Z) once turned by that rigid
+    alignment: arccos(R n . e_z).
     """
     p, t = pred[:, joints], truth[:, joints]
     ok = np.isfinite(t).all(axis=(1, 2))
@@ -34,7 +41,8 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     if len(p) == 0:
         return {}
     flat_p, flat_t = p.reshape(-1, 3), t.reshape(-1, 3)
-    rigid = align(flat_p, flat_t).reshape(p.shape)
+    _, R, shift = similarity(flat_p, flat_t)
+    rigid = (flat_p @ R.T + shift).reshape(p.shape)
     sim = align(flat_p, flat_t, scale=True).reshape(p.shape)
     per = np.stack([align(pf, tf, scale=True) for pf, tf in zip(p, t, strict=True)])
     feet_idx = feet[joints]
@@ -42,6 +50,9 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     out = {"w_mpjpe_mm": err(rigid), "w_mpjpe_sim_mm": err(sim), "pa_mpjpe_mm": err(per)}
     if feet_idx.any():
         out["feet_error_mm"] = float(1000 * np.mean(np.linalg.norm(rigid[:, feet_idx] - t[:, feet_idx], axis=-1)))
+    if floor_normal is not None:
+        n = R @ (floor_normal / np.linalg.norm(floor_normal))
+        out["floor_normal_error_deg"] = float(np.degrees(np.arccos(np.clip(n[2], -1.0, 1.0))))
     return out
 
 
