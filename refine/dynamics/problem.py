@@ -88,14 +88,15 @@ class Problem:
         # objectives within 1e-4 relative. No least-squares start of the constraint multipliers (IPOPT discarded it
         # anyway: same iterates) and no nlp_grad (CasADi builds it by reverse AD of f and g, 60 ms, for lam_p, which
         # is not asked for): on the 8 forceplate + 8 noisy world files the same iterations and forces, dynamics
-        # 0.355 -> 0.328 s/s. Bound multipliers start at mu / slack (mu-based) instead of 1: on the 8 forceplate and
-        # 24 noisy files 1-5 fewer iterations on 25, as many on 3, more on 4 (the running trial: up to 4 more),
-        # forces within 0.005 % BW; solve 0.173 -> 0.154 s/s on the 16 files above
+        # 0.355 -> 0.328 s/s. Bound multipliers start at 0.1 instead of 1: the IPOPT iterations over the 32 forceplate
+        # files 520 -> 451, over the 12 mocap_clean clips 169 -> 174, forces within 0.005 % BW; dynamics pooled
+        # 0.273 -> 0.255 s/s clean, 0.316 -> 0.291 noisy, 0.260 -> 0.268 mocap_clean. (mu / slack, "mu-based": 479 and
+        # 197 iterations; 0.3: 475 and 165; 0.01: slower on both.)
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
                           "mu_strategy": "monotone", "mu_init": 1e-3, "mumps_pivot_order": 0,
                           "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes",
-                          "constr_mult_init_max": 0.0, "bound_mult_init_method": "mu-based"},
+                          "constr_mult_init_max": 0.0, "bound_mult_init_val": 0.1},
                 **d.functions, "calc_lam_p": False, "no_nlp_grad": True, "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0
