@@ -89,7 +89,7 @@ class Problem:
         # anyway: same iterates) and no nlp_grad (CasADi builds it by reverse AD of f and g, 60 ms, for lam_p, which
         # is not asked for): on the 8 forceplate + 8 noisy world files the same iterations and forces, dynamics
         # 0.355 -> 0.328 s/s. Bound multipliers start at 0.1 instead of 1: the IPOPT iterations over the 32 forceplate
-        # files 520 -> 451, over the 12 mocap_clean clips 169 -> 174, forces within 0.005 % BW; dynamics pooled
+        # files 520 -> 451, over the 12 mocap_clean clips 169 -> 174, forces within 0.002 % BW; dynamics pooled
         # 0.273 -> 0.255 s/s clean, 0.316 -> 0.291 noisy, 0.260 -> 0.268 mocap_clean. (mu / slack, "mu-based": 479 and
         # 197 iterations; 0.3: 475 and 165; 0.01: slower on both.)
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,

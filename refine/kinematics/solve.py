@@ -251,7 +251,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
     """Gauss-Newton matrix and gradient J'r (T, N_Q) of the position residuals r at the pose x, over unknowns
     that move u along ``bases`` (T, N_Q, 3). J'J goes to ``out`` (T N_Q, kd + 1) in LAPACK's lower band storage,
     transposed: out[(t, i), k] = J'J_(t,i),(t,i)+k. It is built frame block by frame block as a row band,
-    row[t, i, N_Q d + i'] = J'J_(t,i),(t+d,i') for d = 0, 1, 2, then sheared into place."""
+    row[t, i, N_Q d + i'] = J'J_(t,i),(t+d,i') for d below the frames ``gram`` reaches, then sheared into place."""
     T, kd, frames = len(bases), out.shape[1] - 1, gram.shape[2] // N_Q
     bt = np.concatenate([bases.transpose(0, 2, 1), np.zeros((2, 3, N_Q))])  # frames past the end move nothing
     # the anisotropic rest of the foot terms: rank one along e_z (planted) and n (on floor, above), on the
@@ -274,7 +274,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         np.multiply(gram[a:b], bases[a:b] @ ahead, out=blk[:, :, : frames * N_Q])
         blk[:, :LEGS, :LEGS] += (R[a:b] * W[a:b, :, None]).transpose(0, 2, 1) @ R[a:b]
         if heights:
-            lift = lift_of * (bases[a:b] @ up)[:, None]  # (frames, J, N_Q): d(n . x_tj)/de
+            lift = lift_of * (bases[a:b] @ up)[:, None]  # (b - a, J, N_Q): d(n . x_tj)/de
             blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
         if frames > 1:  # planted: t with t + 1
             nxt = min(b + 1, T)
