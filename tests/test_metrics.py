@@ -8,7 +8,7 @@ from conftest import SAMPLES
 
 from refine.contacts import ContactSchedule
 from refine.floor import Floor, estimate_floor, fit_floor, fit_plane
-from refine.metrics import compute_metrics, load_truth
+from refine.metrics import FEET_MASK, compute_metrics, load_truth
 from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
 from refine.metrics.forces import force_metrics, implied_force
 from refine.metrics.plausibility import foot_metrics
@@ -93,7 +93,7 @@ def test_floor_normal_error_is_measured_after_the_rigid_alignment():
     """A walk turned 3 degrees about x (and shifted) stands on a floor whose normal turned with it: that normal is
     0 degrees from the truth's up once the alignment turns it back, and the untilted +Z is 3 degrees off."""
     j = np.load(SAMPLES / "walk_truth.npz")["joints"].astype(float)
-    mask, feet = np.ones(19, bool), np.array([n.endswith(("heel", "toe")) for n in CANONICAL_JOINTS])
+    mask, feet = np.ones(19, bool), FEET_MASK
     a = np.radians(3.0)
     R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
     tilted = j @ R.T + [0.3, -1.0, 0.05]
