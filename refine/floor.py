@@ -42,8 +42,11 @@ class Floor:
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed height of points (..., 3) above the support under each (:meth:`support`)."""
-        h = self.height(points)
-        return h - self.support(h)
+        return self.above_support(self.height(points))
+
+    def above_support(self, heights: np.ndarray) -> np.ndarray:
+        """Heights above the floor -> heights above the support under each (:meth:`support`)."""
+        return heights - self.support(heights)
 
     def z_at(self, xy: np.ndarray) -> np.ndarray:
         """The floor plane's z at horizontal positions xy (..., 2)."""

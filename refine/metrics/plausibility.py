@@ -33,7 +33,7 @@ def foot_metrics(points: np.ndarray, fps: float, floor: Floor, feet_contact: np.
     """
     th = th or Thresholds()
     depth = floor.height(points)
-    h = depth - floor.support(depth)  # Floor.clearance, from the heights at hand
+    h = floor.above_support(depth)  # Floor.clearance, from the heights at hand
     speed = floor.speed_along(points, fps)
     by_foot_h = np.stack([h[:, :2].min(axis=1), h[:, 2:].min(axis=1)], axis=1)
     by_foot_v = np.stack([speed[:, :2].min(axis=1), speed[:, 2:].min(axis=1)], axis=1)
