@@ -66,6 +66,24 @@ def _add_load_options(p: argparse.ArgumentParser) -> None:
                    help="the input's global path: keep it, or drop it and recover it from the foot contacts "
                         "(default: dropped only when the feet never stop, as with an estimator's depth drift; "
                         "pass drop for treadmill data in the lab frame)")
+    g.add_argument("--intrinsics", type=_intrinsics_arg, metavar="FX,FY,CX,CY",
+                   help="camera of the file's image keypoints, in pixels (or one focal length F: principal point at "
+                        "the image centre). The joints are then taken to be that camera's coordinates (x right, y "
+                        "down, z forward), and the kinematic fit also matches the keypoints. MediaPipe files "
+                        "without intrinsics get an assumed camera (focal length the image diagonal); 'none': no "
+                        "image term")
+
+
+def _intrinsics_arg(text: str) -> tuple[float, ...]:
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected FX,FY,CX,CY or F in pixels, got {text!r}") from None
+    if len(values) not in (1, 4):
+        raise argparse.ArgumentTypeError(f"expected 4 numbers (FX,FY,CX,CY) or 1 (F), got {len(values)}")
+    return values
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
@@ -84,7 +102,7 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
     stages = tuple(s.strip() for s in args.stages.split(",") if s.strip()) if args.stages is not None else None
     return load_config(args.config, mass=args.mass, sex=args.sex, stages=stages,
                        load={"skeleton": args.skeleton, "fps": args.fps, "up": args.up, "units": args.units,
-                             "global_path": args.global_path},
+                             "global_path": args.global_path, "intrinsics": args.intrinsics},
                        contacts={"method": args.contacts})
 
 
@@ -257,7 +275,7 @@ def _load(args: argparse.Namespace, path: Path):
     from .io import load
 
     return load(path, skeleton=args.skeleton, fps=args.fps, up=args.up, units=args.units,
-                global_path=args.global_path)
+                global_path=args.global_path, intrinsics=args.intrinsics)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

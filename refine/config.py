@@ -53,6 +53,7 @@ class LoadConfig:
     units: str | None = None
     max_gap_s: float = 0.25
     global_path: str | None = None  # 'keep', 'drop'; None: dropped when its feet never stop (refine.inference)
+    intrinsics: tuple[float, ...] | None = None  # camera of the image keypoints: fx, fy, cx, cy or f, pixels; () none
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ def _build(cls: type, data: dict[str, Any], where: str) -> Any:
             if not isinstance(value, dict):
                 raise InputError(f"config {where}: [{key}] must be a table")
             value = _build(sub, value, f"{where}[{key}]")
-        elif key == "stages":
+        elif isinstance(value, list):  # stages, intrinsics
             value = tuple(value)
         kwargs[key] = value
     return cls(**kwargs)

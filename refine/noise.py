@@ -70,6 +70,7 @@ class NoiseConfig:
     image_size: tuple[int, int] = (1280, 720)  # cam/rootrel: pinhole image of the noisy joints, pixels
     focal_px: float = 1280.0
     image_sigma_px: float = 3.0  # 2-D keypoint noise
+    image_from: str = "noisy"  # keypoints of the noisy joints (a lifter's own 2-D) or of the clean ones (a detector)
 
 
 def _band_limited(rng: np.random.Generator, n: int, channels: int, fps: float, cutoff_hz: float,
@@ -118,6 +119,8 @@ def add_monocular_noise(motion: Motion, frame: str, seed: int, config: NoiseConf
     """
     if frame not in FRAMES:
         raise InputError(f"frame must be one of {', '.join(FRAMES)}, got {frame!r}")
+    if config.image_from not in ("noisy", "clean"):
+        raise InputError(f"image_from must be 'noisy' or 'clean', got {config.image_from!r}")
     rng = np.random.default_rng(seed)
     T, J, _ = motion.joints.shape
     pelvis = motion["pelvis"]
@@ -151,7 +154,8 @@ def add_monocular_noise(motion: Motion, frame: str, seed: int, config: NoiseConf
     joints = joints @ output_from_world[:3, :3].T + output_from_world[:3, 3]
     extras = dict(motion.extras)
     if frame in ("cam", "rootrel"):
-        extras.update(_image(joints, rng, config))
+        clean = motion.joints @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+        extras.update(_image(joints if config.image_from == "noisy" else clean, rng, config))
     if frame == "rootrel":
         joints = joints - joints[:, [motion.index("pelvis")]]
 
@@ -167,12 +171,14 @@ def add_monocular_noise(motion: Motion, frame: str, seed: int, config: NoiseConf
 
 def _image(cam_joints: np.ndarray, rng: np.random.Generator, config: NoiseConfig) -> dict[str, np.ndarray]:
     """Pinhole projection of camera-frame joints (x right, y down, z forward) with 2-D noise, as a
-    2-D estimator's normalised keypoints: u = f x / z + W / 2, v = f y / z + H / 2, divided by (W, H)."""
+    2-D estimator's normalised keypoints: u = f x / z + W / 2, v = f y / z + H / 2, divided by (W, H); and the
+    camera's intrinsics (f, f, W / 2, H / 2)."""
     W, H = config.image_size
     z = np.maximum(cam_joints[..., 2:3], 0.1)
     uv = config.focal_px * cam_joints[..., :2] / z + np.array([W / 2, H / 2])
     uv = uv + rng.normal(0.0, config.image_sigma_px, uv.shape)
-    return {"image_keypoints": uv / np.array([W, H]), "image_size": np.array([W, H])}
+    return {"image_keypoints": uv / np.array([W, H]), "image_size": np.array([W, H]),
+            "intrinsics": np.array([config.focal_px, config.focal_px, W / 2, H / 2])}
 
 
 def to_raw(noisy: Motion) -> RawPose:

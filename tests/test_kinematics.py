@@ -15,6 +15,7 @@ from refine.contacts import ContactSchedule
 from refine.contacts.labels import split_heel_toe
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
+from refine.kinematics.camera import Camera, Keypoints
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
 from refine.kinematics.solve import (
     N_Q,
@@ -152,15 +153,24 @@ def test_noisy_sample_improves_on_every_foot_figure(tmp_path):
     assert after["implied_grf_max_pct_bw"] < 0.2 * before["implied_grf_max_pct_bw"]
 
 
-@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz"),
-                         [(8, False, True, 3, 6.0), (6, True, True, 32, 6.0), (7, False, False, 2, 6.0),
-                          (8, False, True, 3, np.inf)])
+def _camera_keypoints(y: np.ndarray, rng: np.random.Generator) -> Keypoints:
+    """A camera 4 m away looking at the points y (T, J, 3) horizontally, their images with 4 px of noise, random
+    weights."""
+    rotation = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # looks along +x, +Z up
+    camera = Camera(rotation, -rotation @ (y.mean(axis=(0, 1)) - [4.0, 0.0, 0.0]), np.array([1000.0, 1100, 640, 360]))
+    uv = camera.project(y)[0] + rng.normal(0, 4.0, y.shape[:2] + (2,))
+    return Keypoints(camera, uv, rng.uniform(0.2, 1.0, y.shape[:2]))
+
+
+@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz", "image"),
+                         [(8, False, True, 3, 6.0, False), (6, True, True, 32, 6.0, True),
+                          (7, False, False, 2, 6.0, True), (8, False, True, 3, np.inf, False)])
 def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, cutoff_hz,
-                                                                     monkeypatch):
+                                                                     image, monkeypatch):
     """The step built blockwise (tangent-radial split, J'J without J, banded Cholesky, assembled ``chunk`` frames
     at a time, in the band the terms reach: three frames with the smooth term, two without it) is the step of the
     dense LM system (J'J + mu diag(J'J) + 1e-9) dq = -J'r, with J by central differences of every residual (the
-    gauge too)."""
+    gauge and the image term's too)."""
     monkeypatch.setattr(solve, "CHUNK", chunk)
     rng = np.random.default_rng(frames)
     walk, feet = synthetic_walk(60.0, seconds=1.0)
@@ -170,7 +180,7 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     contacts = split_heel_toe(walk, feet)[20: 20 + frames]
     terms = Terms(y, rng.uniform(0.2, 1.0, y.shape[:2]), root_relative, 60.0, contacts,
                   normal if floor else None, np.array([0.0, 0.0, 0.03]) if floor else None,
-                  KinematicsConfig(smooth_cutoff_hz=cutoff_hz))
+                  KinematicsConfig(smooth_cutoff_hz=cutoff_hz), image=_camera_keypoints(y, rng) if image else None)
     q = skel.initial_params(_noisy(walk, 0.03, seed=1).joints[20: 20 + frames])
     q[:, 3:] *= rng.uniform(0.9, 1.1, q[:, 3:].shape)  # directions off unit length: the gauge is live
     lever, wt = skel.lever(), _Weights.of(terms)

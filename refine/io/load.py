@@ -71,6 +71,13 @@ def _to_canonical(raw: RawPose, sources: dict[str, Source]) -> tuple[np.ndarray,
     return joints, np.clip(np.nan_to_num(conf), 0.0, 1.0)
 
 
+def _normalised(kp: np.ndarray) -> bool:
+    """Whether image keypoints are normalised to the image size: their median coordinate within 1.5 (points far
+    outside the image, such as those of joints behind the camera, may lie anywhere)."""
+    values = np.abs(kp[np.isfinite(kp)])
+    return bool(values.size) and float(np.median(values)) <= 1.5
+
+
 def _image_joints(raw: RawPose, sources: dict[str, Source]) -> np.ndarray | None:
     """Image keypoints (T, K, 2) of the file's joints mapped to canonical joints in pixels (T, 19, 2),
     NaN where absent; normalised keypoints are scaled by ``image_size`` (width, height)."""
@@ -79,7 +86,7 @@ def _image_joints(raw: RawPose, sources: dict[str, Source]) -> np.ndarray | None
         return None
     kp = np.asarray(kp[..., :2], dtype=np.float64)
     size = raw.extras.get("image_size")
-    if size is not None and np.nanmax(np.abs(kp)) <= 1.5:
+    if size is not None and _normalised(kp):
         kp = kp * np.asarray(size, dtype=np.float64)[:2]
     out = np.full((kp.shape[0], len(CANONICAL_JOINTS), 2), np.nan)
     for j, name in enumerate(CANONICAL_JOINTS):
@@ -88,9 +95,50 @@ def _image_joints(raw: RawPose, sources: dict[str, Source]) -> np.ndarray | None
     return out
 
 
+def _intrinsics(raw: RawPose, flag: tuple[float, ...] | None, image: np.ndarray | None, skeleton: str,
+                path: Path) -> tuple[np.ndarray | None, str]:
+    """(fx, fy, cx, cy) in pixels and where they come from: ``flag``, else the file's ``intrinsics`` (a 3x3 matrix
+    K, four numbers, or one focal length: principal point at the image centre, which needs ``image_size``), else,
+    for MediaPipe world landmarks (camera axes by definition) with image keypoints and ``image_size``, an assumed
+    camera: focal length the image diagonal (~53 degrees diagonal field of view, the prior of CLIFF, Li et al. 2022),
+    principal point at the centre. ``flag`` () turns the image term off: (None, 'off')."""
+    if flag == ():
+        return None, "off (--intrinsics none)"
+    given = flag if flag is not None else raw.extras.get("intrinsics")
+    size = raw.extras.get("image_size")
+    if given is None:
+        if skeleton != "mediapipe33" or image is None or size is None:
+            return None, "none"
+        diagonal = float(np.hypot(size[0], size[1]))
+        k = np.array([diagonal, diagonal, size[0] / 2, size[1] / 2], dtype=np.float64)
+        return k, "assumed: MediaPipe, focal length the image diagonal (--intrinsics to give the camera's)"
+    where = "--intrinsics" if flag is not None else f"{path}: intrinsics"
+    k = np.asarray(given, dtype=np.float64)
+    if k.shape == (3, 3):
+        k = np.array([k[0, 0], k[1, 1], k[0, 2], k[1, 2]])
+    elif k.size == 1:
+        if size is None:
+            raise InputError(f"{where}: one focal length puts the principal point at the image centre, but the file "
+                             "has no image_size; give fx,fy,cx,cy")
+        k = np.array([k.item(), k.item(), size[0] / 2, size[1] / 2], dtype=np.float64)
+    elif k.shape != (4,):
+        raise InputError(f"{where} must be a 3x3 matrix, fx,fy,cx,cy or one focal length in pixels; got shape "
+                         f"{k.shape}")
+    if not (np.isfinite(k).all() and k[0] > 0 and k[1] > 0):
+        raise InputError(f"{where}: focal lengths must be positive and finite, got {k.tolist()}")
+    if image is None:
+        log.warning("%s: intrinsics without image keypoints: the fit has no image term", path.name)
+        return None, "none (intrinsics without image keypoints)"
+    if _normalised(image):
+        raise InputError(f"{where}: the image keypoints look normalised (median within 1.5) and the file has no "
+                         "image_size to turn them into pixels; add image_size (width, height)")
+    return k, "flag" if flag is not None else "file"
+
+
 def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: str | None = None,
                     fps: float | None = None, up: str | None = None, units: str | float | None = None,
-                    max_gap_s: float = 0.25, global_path: str | None = None) -> Motion:
+                    max_gap_s: float = 0.25, global_path: str | None = None,
+                    intrinsics: tuple[float, ...] | None = None) -> Motion:
     """Make a Motion from what a reader returned; flags override what the file says."""
     path = Path(path)
     j = raw.joints
@@ -160,6 +208,11 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     image = _image_joints(raw, sources)
     if image is not None:
         extras["image_joints"] = image
+    extras.pop("intrinsics", None)
+    k, provenance["intrinsics_from"] = _intrinsics(raw, intrinsics, image, skeleton_used, path)
+    if k is not None:
+        extras["intrinsics"] = k
+        provenance["intrinsics"] = k.tolist()
     motion = Motion(joints, CANONICAL_JOINTS, float(fps), conf, synthesized, world_from_input, scale,
                     root_relative, provenance, extras)
     log.info("loaded %s: %d frames at %g fps (%.1f s), height %.2f m, units %s, up %s%s", path.name,
@@ -186,12 +239,16 @@ def _drop_path(joints: np.ndarray, fps: float, global_path: str | None, provenan
 
 
 def load(path: str | Path, skeleton: str | None = None, fps: float | None = None, up: str | None = None,
-         units: str | float | None = None, max_gap_s: float = 0.25, global_path: str | None = None) -> Motion:
+         units: str | float | None = None, max_gap_s: float = 0.25, global_path: str | None = None,
+         intrinsics: tuple[float, ...] | None = None) -> Motion:
     """Read a pose file (any registered format) into a Motion in metres, +Z up, canonical names.
 
     Parameters override what the file says; what neither says is inferred (see refine.inference)
     or is an InputError naming the flag to pass. ``global_path``: 'keep', 'drop', or None to drop it
     only when its feet never stop (the Motion is then root-relative: the later stages recover a path).
+    ``intrinsics``: the camera of the file's image keypoints, (fx, fy, cx, cy) or one focal length in pixels
+    (for MediaPipe files without them, one is assumed; () for none); with them the joints are taken to be that
+    camera's coordinates, and the kinematic fit also matches the keypoints (:mod:`refine.kinematics.camera`).
     """
     return motion_from_raw(read_raw(path), path, skeleton=skeleton, fps=fps, up=up, units=units,
-                           max_gap_s=max_gap_s, global_path=global_path)
+                           max_gap_s=max_gap_s, global_path=global_path, intrinsics=intrinsics)

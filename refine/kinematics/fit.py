@@ -15,6 +15,7 @@ from ..contacts.schedule import ContactSchedule
 from ..floor import Floor, fit_floor, fit_plane
 from ..motion import Motion
 from ..signal import lowpass
+from .camera import Keypoints, keypoints_of
 from .skeleton import IDX, Skeleton
 from .solve import FOOT, KinematicsConfig, Terms
 from .windows import solve_windows
@@ -80,9 +81,40 @@ def _huber_weights(x: np.ndarray, y: np.ndarray, delta: float) -> np.ndarray:
     return np.where(e <= delta, 1.0, delta / np.maximum(e, 1e-12))
 
 
+def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfig,
+                 robust: bool = False) -> Keypoints | None:
+    """The image term for the pose x (T, J, 3): a root-relative input's camera translation refitted to x; each
+    keypoint's weight scaled by sigma_px / sqrt(sigma_px^2 + (f sigma_model / z)^2), the pixel noise and the
+    model's error in metres seen at the point's depth z in x (a point near the camera does not pin the body to
+    a fraction of a millimetre); and (``robust``) Huber-weighted by its pixel error at x."""
+    if image is None:
+        return None
+    camera = image.camera.fitted_to(x, image.uv, image.weight)
+    z = np.maximum(camera.coordinates(x)[..., 2], 1e-3)
+    seen = camera.intrinsics[:2].mean() * config.reprojection_model_m / z
+    weight = image.weight * config.reprojection_sigma_px / np.hypot(config.reprojection_sigma_px, seen)
+    if robust:
+        weight = weight * _huber_weights(camera.project(x)[0], image.uv, config.huber_px)
+    return Keypoints(camera, image.uv, weight)
+
+
+def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray) -> dict[str, Any]:
+    """Mean reprojection error (pixels) of the fit, and of the input when it has its global path."""
+    if image is None:
+        return {}
+    camera = image.camera.fitted_to(x, image.uv, image.weight)
+    out = {"reprojection_px": camera.error_px(x, image.uv, image.weight),
+           "camera_translation_m": camera.translation.tolist(),
+           "camera_translation_from": "the input frame" if camera.fixed else "fitted to the keypoints"}
+    if camera.fixed:
+        out["input_reprojection_px"] = camera.error_px(motion.joints, image.uv, image.weight)
+    return {"image": out}
+
+
 def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: KinematicsConfig | None = None) -> KinematicFit:
     """Fit a constant-length, symmetric skeleton to ``motion`` that stands on a fitted floor with its
-    contacting points planted (see :mod:`refine.kinematics.solve` for the terms)."""
+    contacting points planted (see :mod:`refine.kinematics.solve` for the terms). With image keypoints and
+    intrinsics (``motion.extras``, :mod:`refine.kinematics.camera`) the joints are also pulled onto the keypoints."""
     config = config or KinematicsConfig()
     t0 = time.perf_counter()
     y = motion.joints
@@ -90,11 +122,13 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         y = y - motion["pelvis"][:, None]
     skel = Skeleton.from_joints(motion.joints)
     base_w = np.where(motion.synthesized[None, :], SYNTHESIZED_WEIGHT, np.clip(motion.confidence, 0.2, 1.0))
+    image = keypoints_of(motion, np.clip(motion.confidence, 0.2, 1.0) * ~motion.synthesized[None, :])
     labels = contacts.labels.copy()
-    terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config)
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
     if motion.root_relative:
         start = start - start[:, [0]] + initial_path(y, labels, motion.fps)[:, None]
+    terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config,
+                  image=_image_terms(image, start, config))
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
@@ -105,15 +139,18 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     for _ in range(config.irls_rounds):
         w = base_w * _huber_weights(x - x[:, [PELVIS]], y - y[:, [PELVIS]], config.huber_m)  # on the shape
         terms = Terms(y, w, motion.root_relative, motion.fps, labels, floor.normal, floor.point, config,
-                      support=floor.support_under(x[:, FOOT]))
+                      support=floor.support_under(x[:, FOOT]), image=_image_terms(image, x, config, robust=True))
         q, rep = solve_windows(skel, q, terms)
         reports.append(rep)
         x, _ = skel.forward(q)
+        far = labels & (floor.clearance(x[:, FOOT]) > config.drop_held_above_m)  # held up by the other terms
+        labels, disowned = labels & ~far, disowned | far
         floor = _floor_from(x, labels)
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
-              "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels)}
+              "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
+              **_image_report(image, motion, x)}
     log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped",
              report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]), report["seconds"],
              report["contacts_dropped"])

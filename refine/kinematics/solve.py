@@ -13,6 +13,8 @@ a scale in its own units (:class:`KinematicsConfig`):
     on floor  (n . (x_tp - p0) - s_tp) / floor_sigma          for a point in contact, s_tp its support's height
                                                               (0, or a raised level of the floor: a box top)
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
+    image     c_tj (pi(x_tj) - u_tj) / sigma_px               when image keypoints u and intrinsics are given
+                                                              (pi: the camera's projection, refine.kinematics.camera)
     gauge     (|d| - 1) / 1                                    bone directions near unit length
 
 Levenberg-Marquardt steps solve (J'J + mu diag(J'J) + 1e-9) dq = -J'r, without ever forming J. Positions
@@ -26,7 +28,8 @@ per frame (root + tangent pairs). Their J'J couples frames t and t + d, d <= 2 (
 with b the displacement of u per unit of unknown i and k(i) its lever column. The shape, place and smooth terms
 (and planted's horizontal projector, split as I - e_z e_z') weigh x, y, z alike, so in u they are G (x) I_3 with
 G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left is rank one per
-point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n.
+point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n; and
+rank two per joint and frame, the image term's rows d pi / dx.
 Ordered so that unknowns of bones sharing a joint sit close together, frame after frame, J'J is banded with
 bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T). Without the smooth and planted
 terms (the dynamics' full-body recovery) frames do not couple: J'J is built and factorized one frame block at
@@ -49,6 +52,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..skeletons import CONTACT_POINTS
+from .camera import Keypoints
 from .skeleton import CHAIN, IDX, N_DIRS, Skeleton, unit_directions
 
 log = logging.getLogger(__name__)
@@ -79,12 +83,16 @@ class KinematicsConfig:
     height_weight: float = 1.0  # heights on top, as firm as the shape: the vertical path carries the body's
     # vertical acceleration (what the forces are made of) and drifts less than the horizontal one
     huber_m: float = 0.05
+    reprojection_sigma_px: float = 5.0  # the image term's scale (only with image keypoints and intrinsics): pixel
+    reprojection_model_m: float = 0.02  # noise, and the model's error in metres seen at each point's depth
+    huber_px: float = 15.0  # its Huber threshold (IRLS rounds)
     smooth_cutoff_hz: float = 6.0
     planted_speed_mps: float = 0.02
     landing_weight: float = 0.3  # planted weight of the steps into and out of contact
     floor_sigma_m: float = 0.005
     penetration_sigma_m: float = 0.002
-    drop_contact_above_m: float = 0.10
+    drop_contact_above_m: float = 0.10  # labels this far above the floor of the first pass are dropped,
+    drop_held_above_m: float = 0.03  # and those that a pass with the floor term leaves this far above it
     max_iterations: int = 30
     irls_rounds: int = 2
     tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
@@ -107,12 +115,14 @@ class Terms:
     config: KinematicsConfig = field(default_factory=KinematicsConfig)
     held: int = 0  # the first frames stay at q0 (the seam of a windowed fit)
     support: np.ndarray | None = None  # (T, 4) height above the floor of each point's support (None: all 0)
+    image: Keypoints | None = None  # image keypoints and their camera: the image term
 
     def window(self, a: int, b: int, held: int = 0) -> Terms:
         """The terms of frames [a, b), the first ``held`` of them held."""
         support = None if self.support is None else self.support[a:b]
+        image = None if self.image is None else self.image.window(a, b)
         return dataclasses.replace(self, y=self.y[a:b], w=self.w[a:b], contacts=self.contacts[a:b], held=held,
-                                   support=support)
+                                   support=support, image=image)
 
 
 @dataclass(frozen=True)
@@ -127,6 +137,7 @@ class _Weights:
     stay: np.ndarray  # (T, 4): sum of planted^2 over the steps into and out of each frame
     floor: np.ndarray  # (T, 4)
     above: float
+    image: np.ndarray  # (T, J): 0 for every point without image keypoints and intrinsics
 
     @staticmethod
     def of(terms: Terms) -> _Weights:
@@ -142,18 +153,20 @@ class _Weights:
         stay[:-1] += planted**2
         floor = (terms.contacts / c.floor_sigma_m) if terms.normal is not None else np.zeros(terms.contacts.shape)
         smooth = terms.fps**2 / (c.sigma_data_m * (2 * np.pi * c.smooth_cutoff_hz) ** 2)
-        return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m)
+        image = np.zeros(terms.w.shape) if terms.image is None else terms.image.weight / c.reprojection_sigma_px
+        return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m, image)
 
 
 def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
-    """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted, height[, on floor,
-    above])."""
+    """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted, height, image (T, J, 2),
+    zero without keypoints[, on floor, above])."""
     y = terms.y
     out = [wt.shape[..., None] * ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])),
            wt.place[..., None] * (x - y),
            wt.smooth * (x[2:] - 2 * x[1:-1] + x[:-2]),
            wt.planted[..., None] * (x[1:, FOOT, :2] - x[:-1, FOOT, :2]),
-           wt.height * ((x - y) @ _up(terms))]
+           wt.height * ((x - y) @ _up(terms)),
+           _image_residual(x, terms, wt)]
     if terms.normal is not None:
         h = (x[:, FOOT] - terms.point) @ terms.normal
         lift = h if terms.support is None else h - terms.support
@@ -161,14 +174,30 @@ def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
     return out
 
 
+def _image_residual(x: np.ndarray, terms: Terms, wt: _Weights) -> np.ndarray:
+    """(T, J, 2): c_tj (pi(x_tj) - u_tj) / sigma_px for imaged points, 0 elsewhere."""
+    if terms.image is None:
+        return np.zeros(x.shape[:2] + (2,))
+    pix, seen = terms.image.camera.project(x)
+    return (wt.image * seen)[..., None] * (pix - terms.image.uv)
+
+
+def _image_rows(x: np.ndarray, terms: Terms, wt: _Weights) -> np.ndarray | None:
+    """d(image residual)/dx (T, J, 2, 3), or None without keypoints."""
+    if terms.image is None:
+        return None
+    return wt.image[..., None, None] * terms.image.camera.jacobian(x)
+
+
 def _up(terms: Terms) -> np.ndarray:
     """The floor's normal once it is fitted, +Z (the loader's up) before."""
     return terms.normal if terms.normal is not None else np.array([0.0, 0.0, 1.0])
 
 
-def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights) -> np.ndarray:
-    """d(0.5 |r|^2)/dx (T, J, 3): the residuals of :func:`_residuals` pulled back through their linear maps."""
-    shape, place, smooth, planted, height = r[:5]
+def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights, image_rows: np.ndarray | None) -> np.ndarray:
+    """d(0.5 |r|^2)/dx (T, J, 3): the residuals of :func:`_residuals` pulled back through their linear maps (the
+    image term's through ``image_rows``, :func:`_image_rows`)."""
+    shape, place, smooth, planted, height, image = r[:6]
     gs = wt.shape[..., None] * shape
     gx = gs + wt.place[..., None] * place
     gx[:, PELVIS] -= gs.sum(axis=1)
@@ -179,8 +208,10 @@ def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights) -> np.ndarray:
     gx[1:, FOOT, :2] += gp
     gx[:-1, FOOT, :2] -= gp
     gx += (wt.height * height)[..., None] * _up(terms)
+    if image_rows is not None:
+        gx += np.einsum("tjcd,tjc->tjd", image_rows, image)
     if terms.normal is not None:
-        floor, above = r[5:]
+        floor, above = r[6:]
         gx[:, FOOT] += (wt.floor * floor + wt.above * above)[..., None] * terms.normal
     return gx
 
@@ -266,6 +297,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
     R, W = np.concatenate(rows, axis=1), np.concatenate(weights, axis=1)
     heights = wt.height.any()  # the heights: rank one along n per joint, on all unknowns
     lift_of, up = lever[:, GROUP], _up(terms)  # (J, N_Q): d x_tj / du per unknown's lever column
+    image_rows = _image_rows(x, terms, wt)  # the image term: rank two per joint, on all unknowns
     row = np.zeros((CHUNK, N_Q, N_Q + kd))  # columns past frames x N_Q stay zero
     for a in range(0, T, CHUNK):
         b = min(a + CHUNK, T)
@@ -276,6 +308,10 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         if heights:
             lift = lift_of * (bases[a:b] @ up)[:, None]  # (b - a, J, N_Q): d(n . x_tj)/de
             blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
+        if image_rows is not None:  # (b - a, J, 2, N_Q): d r_tj / de, then (b - a, 2 J, N_Q)
+            seen = (image_rows[a:b] @ bases[a:b, None].transpose(0, 1, 3, 2)) * lift_of[None, :, None, :]
+            seen = seen.reshape(b - a, -1, N_Q)
+            blk[:, :, :N_Q] += seen.transpose(0, 2, 1) @ seen
         if frames > 1:  # planted: t with t + 1
             nxt = min(b + 1, T)
             blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += (
@@ -283,7 +319,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         s = blk.strides
         out[a * N_Q: b * N_Q].reshape(b - a, N_Q, kd + 1)[:] = np.lib.stride_tricks.as_strided(
             blk, shape=(b - a, N_Q, kd + 1), strides=(s[0], s[1] + s[2], s[2]))
-    gu = lever.T @ _gradient_x(r, terms, wt)  # (T, 1 + N_DIRS, 3)
+    gu = lever.T @ _gradient_x(r, terms, wt, image_rows)  # (T, 1 + N_DIRS, 3)
     return np.einsum("tia,tia->ti", bases, gu[:, GROUP])
 
 
@@ -362,9 +398,9 @@ def _count(r: list[np.ndarray], wt: _Weights) -> int:
     """Number of residuals that are on (weight > 0; for the above term, points below the floor)."""
     shape, place, smooth = r[:3]
     n = shape.size + (place.size if wt.place.any() else 0) + smooth.size + 2 * np.count_nonzero(wt.planted)
-    n += np.count_nonzero(wt.height)
-    if len(r) > 6:  # on floor and above
-        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[6])
+    n += np.count_nonzero(wt.height) + 2 * np.count_nonzero(wt.image)
+    if len(r) > 7:  # on floor and above
+        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[7])
     return int(n + r[-1].size)
 
 

@@ -1,0 +1,132 @@
+"""The camera of the 2-D reprojection term: a pinhole at a fixed pose, and the image keypoints it saw.
+
+A world point x (metres, +Z up) is at p = R x + t in camera coordinates (x right, y down, z forward) and is
+imaged at
+
+    pi(x) = (fx p_x / p_z + cx,  fy p_y / p_z + cy)  pixels,
+    d pi / d x = [[fx / p_z, 0, -fx p_x / p_z^2], [0, fy / p_z, -fy p_y / p_z^2]] R.
+
+Image keypoints together with intrinsics mean that the input joints are in that camera's coordinates, as
+monocular estimators write them (VIBE/WHAM camera-frame output, MediaPipe world landmarks). The loader's
+rotation to +Z up, ``world_from_input``, is then the camera's orientation: R = R_in'. A camera-frame input with
+its global path also fixes t = 0 (the camera at the input's origin; the projection is blind to the loader's
+unit scale). A root-relative one has lost t with its path, and t is fitted to the current pose (:meth:`fitted_to`).
+Points nearer than ``MIN_DEPTH_M`` (or behind the camera) are not imaged: their residual is zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..motion import Motion
+
+MIN_DEPTH_M = 0.1
+IMAGE_MARGIN = 0.1  # keypoints this far (a fraction of the image size) outside the image are not used
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """Pinhole camera: world-to-camera rotation (3, 3) and translation (3,), intrinsics (fx, fy, cx, cy) pixels;
+    ``fixed``: whether t is known (camera-frame input) or fitted (root-relative input)."""
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    intrinsics: np.ndarray
+    fixed: bool = True
+
+    def coordinates(self, x: np.ndarray) -> np.ndarray:
+        """Camera coordinates p = R x + t of world points x (..., 3)."""
+        return x @ self.rotation.T + self.translation
+
+    def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels pi(x) (..., 2) and whether each point is imaged (depth >= MIN_DEPTH_M) (...)."""
+        p = self.coordinates(x)
+        seen = p[..., 2] >= MIN_DEPTH_M
+        z = np.where(seen, p[..., 2], 1.0)[..., None]
+        fx, fy, cx, cy = self.intrinsics
+        return p[..., :2] / z * np.array([fx, fy]) + np.array([cx, cy]), seen
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """d pi / d x (..., 2, 3); zero for points not imaged."""
+        p = self.coordinates(x)
+        seen = p[..., 2] >= MIN_DEPTH_M
+        z = np.where(seen, p[..., 2], 1.0)
+        fx, fy = self.intrinsics[:2]
+        d = np.zeros(p.shape[:-1] + (2, 3))
+        d[..., 0, 0], d[..., 0, 2] = fx / z, -fx * p[..., 0] / z**2
+        d[..., 1, 1], d[..., 1, 2] = fy / z, -fy * p[..., 1] / z**2
+        return (d * seen[..., None, None]) @ self.rotation
+
+    def fitted_to(self, x: np.ndarray, uv: np.ndarray, weight: np.ndarray, rounds: int = 3) -> Camera:
+        """This camera with the static translation t that best reprojects the points x (T, J, 3) onto uv
+        (T, J, 2) (weights (T, J)): least squares in t of fx (q_x + t_x) - u'_x (q_z + t_z) = 0 and its y row,
+        q = R x, u' = u - c, each row divided by the depth of the previous round (1 in the first), which
+        makes it the pixel error."""
+        if self.fixed:
+            return self
+        fx, fy, cx, cy = self.intrinsics
+        q = (x @ self.rotation.T).reshape(-1, 3)
+        du = (uv - np.array([cx, cy])).reshape(-1, 2)
+        w = weight.ravel()
+        ok = w > 0
+        q, du, w = q[ok], du[ok], w[ok]
+        if len(q) < 3:
+            return self
+        zero = np.zeros(len(q))
+        rows = np.concatenate([np.stack([np.full(len(q), fx), zero, -du[:, 0]], axis=1),
+                               np.stack([zero, np.full(len(q), fy), -du[:, 1]], axis=1)])
+        rhs = np.concatenate([du[:, 0] * q[:, 2] - fx * q[:, 0], du[:, 1] * q[:, 2] - fy * q[:, 1]])
+        depth = np.ones(len(q))
+        t = self.translation
+        for _ in range(rounds):
+            s = np.tile(w / depth, 2)
+            t = np.linalg.lstsq(rows * s[:, None], rhs * s, rcond=None)[0]
+            depth = np.maximum(q[:, 2] + t[2], MIN_DEPTH_M)
+        return replace(self, translation=t)
+
+    def error_px(self, x: np.ndarray, uv: np.ndarray, weight: np.ndarray) -> float:
+        """Mean pixel distance of imaged, weighted points (NaN when there are none)."""
+        pix, seen = self.project(x)
+        ok = seen & (weight > 0)
+        return float(np.linalg.norm(pix - uv, axis=-1)[ok].mean()) if ok.any() else float("nan")
+
+
+@dataclass(frozen=True, eq=False)
+class Keypoints:
+    """Image keypoints of the canonical joints seen by ``camera``: pixels uv (T, J, 2) (0 where absent) and a
+    weight per point (T, J) (0 where absent)."""
+
+    camera: Camera
+    uv: np.ndarray
+    weight: np.ndarray
+
+    def window(self, a: int, b: int) -> Keypoints:
+        return replace(self, uv=self.uv[a:b], weight=self.weight[a:b])
+
+
+def camera_of(motion: Motion) -> Camera | None:
+    """The camera that the motion's image keypoints and intrinsics imply (module docstring), or None when it
+    has not both."""
+    k = motion.extras.get("intrinsics")
+    if k is None or motion.extras.get("image_joints") is None:
+        return None
+    rotation = np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
+    return Camera(rotation, np.zeros(3), np.asarray(k, dtype=float), fixed=not motion.root_relative)
+
+
+def keypoints_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
+    """The motion's image keypoints with weights ``confidence`` (T, J) where they are finite and, when the image
+    size is known, within ``IMAGE_MARGIN`` of the image (a detector sees nothing beyond it); or None."""
+    camera = camera_of(motion)
+    if camera is None:
+        return None
+    uv = np.asarray(motion.extras["image_joints"], dtype=float)
+    ok = np.isfinite(uv).all(axis=-1)
+    size = motion.extras.get("image_size")
+    if size is not None:
+        size = np.asarray(size, dtype=float)[:2]
+        with np.errstate(invalid="ignore"):
+            ok &= np.all((uv >= -IMAGE_MARGIN * size) & (uv <= (1 + IMAGE_MARGIN) * size), axis=-1)
+    return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, confidence, 0.0))
