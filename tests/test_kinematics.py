@@ -153,18 +153,19 @@ def test_noisy_sample_improves_on_every_foot_figure(tmp_path):
     assert after["implied_grf_max_pct_bw"] < 0.2 * before["implied_grf_max_pct_bw"]
 
 
-def _camera_keypoints(y: np.ndarray, rng: np.random.Generator) -> Keypoints:
+def _camera_keypoints(y: np.ndarray, rng: np.random.Generator, depth: str) -> Keypoints:
     """A camera 4 m away looking at the points y (T, J, 3) horizontally, their images with 4 px of noise, random
-    weights."""
+    weights; projected at each point's own depth or (``depth`` 'held') at depths 10 cm off."""
     rotation = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # looks along +x, +Z up
     camera = Camera(rotation, -rotation @ (y.mean(axis=(0, 1)) - [4.0, 0.0, 0.0]), np.array([1000.0, 1100, 640, 360]))
     uv = camera.project(y)[0] + rng.normal(0, 4.0, y.shape[:2] + (2,))
-    return Keypoints(camera, uv, rng.uniform(0.2, 1.0, y.shape[:2]))
+    held = camera.coordinates(y)[..., 2] + 0.1 if depth == "held" else None
+    return Keypoints(camera, uv, rng.uniform(0.2, 1.0, y.shape[:2]), held)
 
 
 @pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz", "image"),
-                         [(8, False, True, 3, 6.0, False), (6, True, True, 32, 6.0, True),
-                          (7, False, False, 2, 6.0, True), (8, False, True, 3, np.inf, False)])
+                         [(8, False, True, 3, 6.0, None), (6, True, True, 32, 6.0, "own"),
+                          (7, False, False, 2, 6.0, "held"), (8, False, True, 3, np.inf, None)])
 def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, cutoff_hz,
                                                                      image, monkeypatch):
     """The step built blockwise (tangent-radial split, J'J without J, banded Cholesky, assembled ``chunk`` frames
@@ -180,7 +181,8 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     contacts = split_heel_toe(walk, feet)[20: 20 + frames]
     terms = Terms(y, rng.uniform(0.2, 1.0, y.shape[:2]), root_relative, 60.0, contacts,
                   normal if floor else None, np.array([0.0, 0.0, 0.03]) if floor else None,
-                  KinematicsConfig(smooth_cutoff_hz=cutoff_hz), image=_camera_keypoints(y, rng) if image else None)
+                  KinematicsConfig(smooth_cutoff_hz=cutoff_hz),
+                  image=_camera_keypoints(y, rng, image) if image else None)
     q = skel.initial_params(_noisy(walk, 0.03, seed=1).joints[20: 20 + frames])
     q[:, 3:] *= rng.uniform(0.9, 1.1, q[:, 3:].shape)  # directions off unit length: the gauge is live
     lever, wt = skel.lever(), _Weights.of(terms)

@@ -40,23 +40,27 @@ class Camera:
         """Camera coordinates p = R x + t of world points x (..., 3)."""
         return x @ self.rotation.T + self.translation
 
-    def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels pi(x) (..., 2) and whether each point is imaged (depth >= MIN_DEPTH_M) (...)."""
+    def project(self, x: np.ndarray, depth: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels pi(x) (..., 2) and whether each point is imaged (depth >= MIN_DEPTH_M) (...). With ``depth``
+        (...), each point is divided by that depth instead of its own (see :class:`Keypoints`)."""
         p = self.coordinates(x)
-        seen = p[..., 2] >= MIN_DEPTH_M
-        z = np.where(seen, p[..., 2], 1.0)[..., None]
+        z = p[..., 2] if depth is None else depth
+        seen = z >= MIN_DEPTH_M
+        z = np.where(seen, z, 1.0)[..., None]
         fx, fy, cx, cy = self.intrinsics
         return p[..., :2] / z * np.array([fx, fy]) + np.array([cx, cy]), seen
 
-    def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """d pi / d x (..., 2, 3); zero for points not imaged."""
+    def jacobian(self, x: np.ndarray, depth: np.ndarray | None = None) -> np.ndarray:
+        """d pi / d x (..., 2, 3) (of :meth:`project` with the same ``depth``); zero for points not imaged."""
         p = self.coordinates(x)
-        seen = p[..., 2] >= MIN_DEPTH_M
-        z = np.where(seen, p[..., 2], 1.0)
+        z = p[..., 2] if depth is None else depth
+        seen = z >= MIN_DEPTH_M
+        z = np.where(seen, z, 1.0)
         fx, fy = self.intrinsics[:2]
         d = np.zeros(p.shape[:-1] + (2, 3))
-        d[..., 0, 0], d[..., 0, 2] = fx / z, -fx * p[..., 0] / z**2
-        d[..., 1, 1], d[..., 1, 2] = fy / z, -fy * p[..., 1] / z**2
+        d[..., 0, 0], d[..., 1, 1] = fx / z, fy / z
+        if depth is None:
+            d[..., 0, 2], d[..., 1, 2] = -fx * p[..., 0] / z**2, -fy * p[..., 1] / z**2
         return (d * seen[..., None, None]) @ self.rotation
 
     def fitted_to(self, x: np.ndarray, uv: np.ndarray, weight: np.ndarray, rounds: int = 3) -> Camera:
@@ -101,9 +105,11 @@ class Keypoints:
     camera: Camera
     uv: np.ndarray
     weight: np.ndarray
+    depth: np.ndarray | None = None  # (T, J): held depths of the projection, or None (each point's own)
 
     def window(self, a: int, b: int) -> Keypoints:
-        return replace(self, uv=self.uv[a:b], weight=self.weight[a:b])
+        depth = None if self.depth is None else self.depth[a:b]
+        return replace(self, uv=self.uv[a:b], weight=self.weight[a:b], depth=depth)
 
 
 def camera_of(motion: Motion) -> Camera | None:

@@ -81,21 +81,21 @@ def _huber_weights(x: np.ndarray, y: np.ndarray, delta: float) -> np.ndarray:
     return np.where(e <= delta, 1.0, delta / np.maximum(e, 1e-12))
 
 
-def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfig,
-                 robust: bool = False) -> Keypoints | None:
-    """The image term for the pose x (T, J, 3): a root-relative input's camera translation refitted to x; each
-    keypoint's weight scaled by sigma_px / sqrt(sigma_px^2 + (f sigma_model / z)^2), the pixel noise and the
-    model's error in metres seen at the point's depth z in x (a point near the camera does not pin the body to
-    a fraction of a millimetre); and (``robust``) Huber-weighted by its pixel error at x."""
+def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfig, solve: int) -> Keypoints | None:
+    """The image term of the ``solve``-th solve (0: the first) from the pose x (T, J, 3): a root-relative input's
+    camera translation refitted to x; each keypoint's weight scaled by sigma_px / sqrt(sigma_px^2 +
+    (f sigma_model / z)^2), the pixel noise and the model's error in metres seen at the point's depth z in x (a
+    point near the camera does not pin the body to a fraction of a millimetre); after the first solve Huber-weighted
+    by its pixel error at x; and from solve ``image_depth_solves`` on, projected at the depths of x."""
     if image is None:
         return None
     camera = image.camera.fitted_to(x, image.uv, image.weight)
     z = np.maximum(camera.coordinates(x)[..., 2], 1e-3)
     seen = camera.intrinsics[:2].mean() * config.reprojection_model_m / z
     weight = image.weight * config.reprojection_sigma_px / np.hypot(config.reprojection_sigma_px, seen)
-    if robust:
+    if solve > 0:
         weight = weight * _huber_weights(camera.project(x)[0], image.uv, config.huber_px)
-    return Keypoints(camera, image.uv, weight)
+    return Keypoints(camera, image.uv, weight, z if solve >= config.image_depth_solves else None)
 
 
 def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray) -> dict[str, Any]:
@@ -128,7 +128,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     if motion.root_relative:
         start = start - start[:, [0]] + initial_path(y, labels, motion.fps)[:, None]
     terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config,
-                  image=_image_terms(image, start, config))
+                  image=_image_terms(image, start, config, 0))
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
@@ -136,10 +136,10 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
-    for _ in range(config.irls_rounds):
+    for solve in range(1, config.irls_rounds + 1):
         w = base_w * _huber_weights(x - x[:, [PELVIS]], y - y[:, [PELVIS]], config.huber_m)  # on the shape
         terms = Terms(y, w, motion.root_relative, motion.fps, labels, floor.normal, floor.point, config,
-                      support=floor.support_under(x[:, FOOT]), image=_image_terms(image, x, config, robust=True))
+                      support=floor.support_under(x[:, FOOT]), image=_image_terms(image, x, config, solve))
         q, rep = solve_windows(skel, q, terms)
         reports.append(rep)
         x, _ = skel.forward(q)

@@ -14,7 +14,8 @@ a scale in its own units (:class:`KinematicsConfig`):
                                                               (0, or a raised level of the floor: a box top)
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
     image     c_tj (pi(x_tj) - u_tj) / sigma_px               when image keypoints u and intrinsics are given
-                                                              (pi: the camera's projection, refine.kinematics.camera)
+                                                              (pi: the camera's projection, refine.kinematics.camera;
+                                                              after the first solve, at the depths it started from)
     gauge     (|d| - 1) / 1                                    bone directions near unit length
 
 Levenberg-Marquardt steps solve (J'J + mu diag(J'J) + 1e-9) dq = -J'r, without ever forming J. Positions
@@ -86,6 +87,8 @@ class KinematicsConfig:
     reprojection_sigma_px: float = 5.0  # the image term's scale (only with image keypoints and intrinsics): pixel
     reprojection_model_m: float = 0.02  # noise, and the model's error in metres seen at each point's depth
     huber_px: float = 15.0  # its Huber threshold (IRLS rounds)
+    image_depth_solves: int = 1  # solves whose image term sees depth through perspective; later ones project at
+    # the depths they start from (the image's scale cue to depth is coarse: it sets the depths once)
     smooth_cutoff_hz: float = 6.0
     planted_speed_mps: float = 0.02
     landing_weight: float = 0.3  # planted weight of the steps into and out of contact
@@ -178,7 +181,7 @@ def _image_residual(x: np.ndarray, terms: Terms, wt: _Weights) -> np.ndarray:
     """(T, J, 2): c_tj (pi(x_tj) - u_tj) / sigma_px for imaged points, 0 elsewhere."""
     if terms.image is None:
         return np.zeros(x.shape[:2] + (2,))
-    pix, seen = terms.image.camera.project(x)
+    pix, seen = terms.image.camera.project(x, terms.image.depth)
     return (wt.image * seen)[..., None] * (pix - terms.image.uv)
 
 
@@ -186,7 +189,7 @@ def _image_rows(x: np.ndarray, terms: Terms, wt: _Weights) -> np.ndarray | None:
     """d(image residual)/dx (T, J, 2, 3), or None without keypoints."""
     if terms.image is None:
         return None
-    return wt.image[..., None, None] * terms.image.camera.jacobian(x)
+    return wt.image[..., None, None] * terms.image.camera.jacobian(x, terms.image.depth)
 
 
 def _up(terms: Terms) -> np.ndarray:
