@@ -91,8 +91,8 @@ def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfi
         return None
     camera = image.camera.fitted_to(x, image.uv, image.weight)
     z = np.maximum(camera.coordinates(x)[..., 2], 1e-3)
-    seen = camera.intrinsics[:2].mean() * config.reprojection_model_m / z
-    weight = image.weight * config.reprojection_sigma_px / np.hypot(config.reprojection_sigma_px, seen)
+    model_px = camera.intrinsics[:2].mean() * config.reprojection_model_m / z
+    weight = image.weight * config.reprojection_sigma_px / np.hypot(config.reprojection_sigma_px, model_px)
     if solve > 0:
         weight = weight * _huber_weights(camera.project(x)[0], image.uv, config.huber_px)
     return Keypoints(camera, image.uv, weight, z if solve >= config.image_depth_solves else None)

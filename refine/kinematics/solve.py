@@ -312,9 +312,9 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
             lift = lift_of * (bases[a:b] @ up)[:, None]  # (b - a, J, N_Q): d(n . x_tj)/de
             blk[:, :, :N_Q] += (lift * wt.height[a:b, :, None] ** 2).transpose(0, 2, 1) @ lift
         if image_rows is not None:  # (b - a, J, 2, N_Q): d r_tj / de, then (b - a, 2 J, N_Q)
-            seen = (image_rows[a:b] @ bases[a:b, None].transpose(0, 1, 3, 2)) * lift_of[None, :, None, :]
-            seen = seen.reshape(b - a, -1, N_Q)
-            blk[:, :, :N_Q] += seen.transpose(0, 2, 1) @ seen
+            pixel = (image_rows[a:b] @ bases[a:b, None].transpose(0, 1, 3, 2)) * lift_of[None, :, None, :]
+            pixel = pixel.reshape(b - a, -1, N_Q)
+            blk[:, :, :N_Q] += pixel.transpose(0, 2, 1) @ pixel
         if frames > 1:  # planted: t with t + 1
             nxt = min(b + 1, T)
             blk[: nxt - a - 1, :LEGS, N_Q: N_Q + LEGS] += (
