@@ -20,8 +20,10 @@ a fixed order (so one seed gives the same noisy body in every frame). Applied in
      (positive looks down);
    - ``rootrel``: ``cam`` with the pelvis subtracted in every frame (as MediaPipe world landmarks).
 
-   For ``cam`` and ``rootrel`` the camera-frame joints are also projected into a pinhole image with 2-D
-   noise, as ``extras["image_keypoints"]`` (normalised) and ``extras["image_size"]``, as MediaPipe gives.
+   For ``cam`` and ``rootrel`` the camera-frame joints (the noisy ones, or with ``image_from="clean"`` the
+   clean ones, as an independent 2-D detector would see them) are also projected into a pinhole image with 2-D
+   noise, as ``extras["image_keypoints"]`` (normalised) and ``extras["image_size"]``, as MediaPipe gives, with
+   the camera's ``extras["intrinsics"]`` (fx, fy, cx, cy).
 
 Low-passed signals: white noise on a span padded by one cutoff period at each end (so the clip sees
 a stationary signal with no filter transients), a zero-lag Butterworth (``sosfiltfilt``, order
