@@ -30,6 +30,8 @@ def _bad_files() -> dict[str, tuple[dict | bytes, str]]:
     nofps = {k: v for k, v in w.items() if k != "fps"}
     inf_fps = dict(w, fps=np.float64(np.inf))
     mm_as_m = dict(w, joints=w["joints"] * 1000, units=np.array("m"))
+    pixels = np.full(w["joints"].shape[:2] + (2,), 300.0)
+    bad_camera = dict(w, image_keypoints=pixels, intrinsics=np.array([1000.0, 640.0]))
     gap = dict(w, joints=w["joints"].copy())
     gap["joints"][20:120, CANONICAL_JOINTS.index("r_knee")] = np.nan
     return {
@@ -41,6 +43,7 @@ def _bad_files() -> dict[str, tuple[dict | bytes, str]]:
         "non_finite_fps": (inf_fps, "--fps"),
         "mm_as_m": (mm_as_m, "--units mm"),
         "long_gap": (gap, "r_knee"),
+        "bad_intrinsics": (bad_camera, "intrinsics must be a 3x3 matrix"),
         "truncated": (b"PK\x03\x04 this is not the rest of a zip", "truncated"),
         "not_npz": (b"hello, world\n", "npz"),
     }
@@ -135,7 +138,12 @@ def test_convert_and_inspect(tmp_path, capsys):
     assert bvh.read_text().startswith("HIERARCHY")
     assert main(["inspect", str(SAMPLES / "walk_noisy_cam.npz")]) == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["up"] == "-y" and info["frames"] == 151
+    assert info["up"] == "-y" and info["frames"] == 151 and info["intrinsics_from"] == "none"
+    assert main(["inspect", str(SAMPLES / "walk_noisy_cam.npz"), "--intrinsics", "1000,1000,640,360"]) == 0
+    assert json.loads(capsys.readouterr().out)["intrinsics_from"] == "none (intrinsics without image keypoints)"
+    with pytest.raises(SystemExit) as exit_:
+        main(["inspect", str(SAMPLES / "walk_noisy_cam.npz"), "--intrinsics", "1000,1000"])
+    assert exit_.value.code == 2 and "FX,FY,CX,CY" in capsys.readouterr().err
 
 
 def test_stage_failure_exits_3_and_keeps_the_last_good_stage(tmp_path, monkeypatch):

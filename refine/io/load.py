@@ -112,6 +112,9 @@ def _intrinsics(raw: RawPose, flag: tuple[float, ...] | None, image: np.ndarray 
         diagonal = float(np.hypot(size[0], size[1]))
         k = np.array([diagonal, diagonal, size[0] / 2, size[1] / 2], dtype=np.float64)
         return k, "assumed: MediaPipe, focal length the image diagonal (--intrinsics to give the camera's)"
+    if image is None:
+        log.warning("%s: intrinsics without image keypoints: the fit has no image term", path.name)
+        return None, "none (intrinsics without image keypoints)"
     where = "--intrinsics" if flag is not None else f"{path}: intrinsics"
     k = np.asarray(given, dtype=np.float64)
     if k.shape == (3, 3):
@@ -126,9 +129,6 @@ def _intrinsics(raw: RawPose, flag: tuple[float, ...] | None, image: np.ndarray 
                          f"{k.shape}")
     if not (np.isfinite(k).all() and k[0] > 0 and k[1] > 0):
         raise InputError(f"{where}: focal lengths must be positive and finite, got {k.tolist()}")
-    if image is None:
-        log.warning("%s: intrinsics without image keypoints: the fit has no image term", path.name)
-        return None, "none (intrinsics without image keypoints)"
     if _normalised(image):
         raise InputError(f"{where}: the image keypoints look normalised (median within 1.5) and the file has no "
                          "image_size to turn them into pixels; add image_size (width, height)")
@@ -164,6 +164,8 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
 
     sources, skeleton_used = _sources(raw, skeleton, path)
     provenance["skeleton"] = skeleton_used
+    image = _image_joints(raw, sources)
+    camera_k, provenance["intrinsics_from"] = _intrinsics(raw, intrinsics, image, skeleton_used, path)
     joints, conf = _to_canonical(raw, sources)
     present = np.isfinite(joints).all(axis=2).any(axis=0)
     joints, repaired, gaps = repair_gaps(joints, list(CANONICAL_JOINTS), fps, max_gap_s)
@@ -205,14 +207,12 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     world_from_input = np.eye(4)
     world_from_input[:3, :3] = R
     extras = dict(raw.extras)
-    image = _image_joints(raw, sources)
     if image is not None:
         extras["image_joints"] = image
     extras.pop("intrinsics", None)
-    k, provenance["intrinsics_from"] = _intrinsics(raw, intrinsics, image, skeleton_used, path)
-    if k is not None:
-        extras["intrinsics"] = k
-        provenance["intrinsics"] = k.tolist()
+    if camera_k is not None:
+        extras["intrinsics"] = camera_k
+        provenance["intrinsics"] = camera_k.tolist()
     motion = Motion(joints, CANONICAL_JOINTS, float(fps), conf, synthesized, world_from_input, scale,
                     root_relative, provenance, extras)
     log.info("loaded %s: %d frames at %g fps (%.1f s), height %.2f m, units %s, up %s%s", path.name,
