@@ -122,3 +122,19 @@ def test_keypoints_of_a_known_camera_pull_the_fit_towards_the_truth(frame, error
     assert with_[error] < 0.95 * without[error]  # measured: cam 47.1 -> 42.6 mm, rootrel 43.3 -> 23.3
     for key in ("penetration_pct", "skate_pct", "float_pct"):
         assert with_[key] <= 2.0
+
+
+def test_keypoints_the_joints_do_not_project_onto_are_refused_with_a_warning(caplog):
+    """World-frame joints given a camera-frame input's keypoints and intrinsics: the term is off, and says why."""
+    clean = refine.load(SAMPLES / "walk_truth.npz")
+    seen = add_monocular_noise(clean, "cam", 4, NoiseConfig(image_from="clean")).extras
+    raw = to_raw(add_monocular_noise(clean, "world", 4))
+    keys = ("image_keypoints", "image_size", "intrinsics")
+    wrong = motion_from_raw(dataclasses.replace(raw, extras={**raw.extras, **{k: seen[k] for k in keys}}))
+    config = dataclasses.replace(RunConfig(), stages=("contacts", "kinematics"))
+    out = refine.run(wrong, config).final
+    assert "not this camera's coordinates" in out.solver["image"]["off"]
+    assert "image keypoints not used" in caplog.text
+    no_camera = {**raw.extras, **{k: seen[k] for k in keys[:2]}}  # the same keypoints (the contacts use them)
+    plain = refine.run(motion_from_raw(dataclasses.replace(raw, extras=no_camera)), config).final
+    np.testing.assert_array_equal(out.motion.joints, plain.motion.joints)

@@ -98,6 +98,23 @@ def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfi
     return Keypoints(camera, image.uv, weight, z if solve >= config.image_depth_solves else None)
 
 
+def _image_mismatch(image: Keypoints, start: np.ndarray, config: KinematicsConfig) -> str | None:
+    """Why the keypoints cannot be this camera's view of the joints, or None: the starting pose (with a
+    root-relative input's translation fitted) projects farther from them than ``image_mismatch_diagonals``
+    image diagonals (median over points), as when the joints are not in the camera's coordinates."""
+    camera = image.camera.fitted_to(start, image.uv, image.weight)
+    pix, seen = camera.project(start)
+    ok = seen & (image.weight > 0)
+    if not ok.any():
+        return "no keypoint in front of the camera"
+    error = float(np.median(np.linalg.norm(pix - image.uv, axis=-1)[ok]))
+    diagonal = 2 * float(np.hypot(*camera.intrinsics[2:]))
+    if error > config.image_mismatch_diagonals * diagonal:
+        return (f"the joints project {error:.0f} px from their keypoints (median; the image diagonal is "
+                f"{diagonal:.0f} px): they are not this camera's coordinates")
+    return None
+
+
 def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray) -> dict[str, Any]:
     """Mean reprojection error (pixels) of the fit, and of the input when it has its global path."""
     if image is None:
@@ -127,6 +144,10 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
     if motion.root_relative:
         start = start - start[:, [0]] + initial_path(y, labels, motion.fps)[:, None]
+    image_off = None if image is None else _image_mismatch(image, start, config)
+    if image_off is not None:
+        log.warning("image keypoints not used: %s (check --intrinsics and the file's frame)", image_off)
+        image = None
     terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config,
                   image=_image_terms(image, start, config, 0))
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
@@ -150,7 +171,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
               "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
-              **_image_report(image, motion, x)}
+              **_image_report(image, motion, x), **({"image": {"off": image_off}} if image_off else {})}
     log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped",
              report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]), report["seconds"],
              report["contacts_dropped"])
