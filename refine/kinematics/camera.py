@@ -16,6 +16,7 @@ Points nearer than ``MIN_DEPTH_M`` (or behind the camera) are not imaged: their 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -90,11 +91,12 @@ class Camera:
             depth = np.maximum(q[:, 2] + t[2], MIN_DEPTH_M)
         return replace(self, translation=t)
 
-    def error_px(self, x: np.ndarray, uv: np.ndarray, weight: np.ndarray) -> float:
-        """Mean pixel distance of imaged, weighted points (NaN when there are none)."""
+    def error_px(self, x: np.ndarray, uv: np.ndarray, weight: np.ndarray,
+                 statistic: Callable[[np.ndarray], float] = np.mean) -> float:
+        """Mean (or ``statistic``) pixel distance of imaged, weighted points (NaN when there are none)."""
         pix, seen = self.project(x)
         ok = seen & (weight > 0)
-        return float(np.linalg.norm(pix - uv, axis=-1)[ok].mean()) if ok.any() else float("nan")
+        return float(statistic(np.linalg.norm(pix - uv, axis=-1)[ok])) if ok.any() else float("nan")
 
 
 @dataclass(frozen=True, eq=False)

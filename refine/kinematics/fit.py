@@ -103,11 +103,9 @@ def _image_mismatch(image: Keypoints, start: np.ndarray, config: KinematicsConfi
     root-relative input's translation fitted) projects farther from them than ``image_mismatch_diagonals``
     image diagonals (median over points), as when the joints are not in the camera's coordinates."""
     camera = image.camera.fitted_to(start, image.uv, image.weight)
-    pix, seen = camera.project(start)
-    ok = seen & (image.weight > 0)
-    if not ok.any():
+    error = camera.error_px(start, image.uv, image.weight, np.median)
+    if np.isnan(error):
         return "no keypoint in front of the camera"
-    error = float(np.median(np.linalg.norm(pix - image.uv, axis=-1)[ok]))
     diagonal = 2 * float(np.hypot(*camera.intrinsics[2:]))
     if error > config.image_mismatch_diagonals * diagonal:
         return (f"the joints project {error:.0f} px from their keypoints (median; the image diagonal is "
