@@ -85,16 +85,15 @@ def _image_terms(image: Keypoints | None, x: np.ndarray, config: KinematicsConfi
     """The image term of the ``solve``-th solve (0: the first) from the pose x (T, J, 3): a root-relative input's
     camera translation refitted to x; each keypoint's weight scaled by sigma_px / sqrt(sigma_px^2 +
     (f sigma_model / z)^2), the pixel noise and the model's error in metres seen at the point's depth z in x (a
-    point near the camera does not pin the body to a fraction of a millimetre); after the first solve Huber-weighted
-    by its pixel error at x; and from solve ``image_depth_solves`` on, projected at the depths of x."""
+    point near the camera does not pin the body to a fraction of a millimetre) and Huber-weighted by its pixel
+    error at x; and from solve ``image_depth_solves`` on, projected at the depths of x."""
     if image is None:
         return None
     camera = image.camera.fitted_to(x, image.uv, image.weight)
     z = np.maximum(camera.coordinates(x)[..., 2], 1e-3)
     model_px = camera.intrinsics[:2].mean() * config.reprojection_model_m / z
     weight = image.weight * config.reprojection_sigma_px / np.hypot(config.reprojection_sigma_px, model_px)
-    if solve > 0:
-        weight = weight * _huber_weights(camera.project(x)[0], image.uv, config.huber_px)
+    weight = weight * _huber_weights(camera.project(x)[0], image.uv, config.huber_px)
     return Keypoints(camera, image.uv, weight, z if solve >= config.image_depth_solves else None)
 
 

@@ -86,7 +86,7 @@ class KinematicsConfig:
     huber_m: float = 0.05
     reprojection_sigma_px: float = 5.0  # the image term's scale (only with image keypoints and intrinsics): pixel
     reprojection_model_m: float = 0.02  # noise, and the model's error in metres seen at each point's depth
-    huber_px: float = 15.0  # its Huber threshold (IRLS rounds)
+    huber_px: float = 15.0  # its Huber threshold (each solve, from the pose it starts at)
     image_mismatch_diagonals: float = 0.5  # keypoints this far (median) from the starting pose are not used
     image_depth_solves: int = 1  # solves whose image term sees depth through perspective; later ones project at
     # the depths they start from (the image's scale cue to depth is coarse: it sets the depths once)
