@@ -119,7 +119,7 @@ def test_keypoints_of_a_known_camera_pull_the_fit_towards_the_truth(frame, error
     assert "image" not in plain and report["image"]["reprojection_px"] < 8.0  # 3 px of 2-D noise, 19 joints
     assert report["image"]["camera_translation_from"] == ("the input frame" if frame == "cam" else
                                                           "fitted to the keypoints")
-    assert with_[error] < 0.95 * without[error]  # measured: cam 47.1 -> 42.6 mm, rootrel 43.3 -> 23.3
+    assert with_[error] < 0.95 * without[error]  # measured: cam 47.1 -> 42.5 mm, rootrel 43.3 -> 23.5
     for key in ("penetration_pct", "skate_pct", "float_pct"):
         assert with_[key] <= 2.0
 
