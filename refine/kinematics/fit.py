@@ -136,7 +136,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         y = y - motion["pelvis"][:, None]
     skel = Skeleton.from_joints(motion.joints)
     base_w = np.where(motion.synthesized[None, :], SYNTHESIZED_WEIGHT, np.clip(motion.confidence, 0.2, 1.0))
-    image = keypoints_of(motion, np.clip(motion.confidence, 0.2, 1.0) * ~motion.synthesized[None, :])
+    image = keypoints_of(motion, np.where(motion.synthesized[None, :], 0.0, base_w))  # no keypoint of a made-up joint
     labels = contacts.labels.copy()
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
     if motion.root_relative:
