@@ -66,10 +66,13 @@ def _root_relative_fact(inp: dict) -> str:
     return f"True (the file's global path was dropped, {why}; the path is recovered from the contacts)"
 
 
-def _image_fact(inp: dict) -> str:
-    """Whether the kinematic fit matched image keypoints, and with which camera."""
+def _image_fact(inp: dict, kinematics: dict | None) -> str:
+    """Whether the kinematic fit matched image keypoints, and with which camera (or the input's bearings)."""
     k = inp.get("intrinsics")
     if k is None:
+        if ((kinematics or {}).get("image") or {}).get("bearings"):
+            return ("none; the camera-frame input's own bearings are held (camera at its origin, depth loose: "
+                    "KinematicsConfig.bearings)")
         return f"not used ({inp.get('intrinsics_from', 'none')})"
     camera = f"fx {k[0]:.0f}, fy {k[1]:.0f}, cx {k[2]:.0f}, cy {k[3]:.0f} px"
     return f"matched by the kinematic fit; camera {camera} ({inp.get('intrinsics_from')})"
@@ -272,7 +275,7 @@ def report_html(doc: dict[str, Any], result: Result) -> str:
              ("Skeleton", inp.get("skeleton")),
              ("Synthesized joints", ", ".join(inp.get("synthesized") or []) or "none"),
              ("Root-relative", _root_relative_fact(inp)), ("Body height", f"{inp['body_height_m']:.2f} m"),
-             ("Image keypoints", _image_fact(inp)),
+             ("Image keypoints", _image_fact(inp, doc["stages"].get("kinematics", {}).get("solver"))),
              ("Mass", f"{doc['mass_kg']:.1f} kg ({doc['mass_source']})"), ("Truth", doc.get("truth") or "none"),
              ("Stages", ", ".join(doc["config"]["stages"])), ("Contacts", doc["config"]["contacts"]["method"]),
              ("refine", f"{doc['refine_version']} (metrics schema {doc['schema_version']}), {doc['created']}")]

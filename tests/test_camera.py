@@ -10,10 +10,12 @@ from conftest import SAMPLES, shared_path
 from synthetic import synthetic_walk
 
 import refine
+from refine.body import body_and_com
 from refine.config import RunConfig
 from refine.errors import InputError
 from refine.io import RawPose, motion_from_raw
-from refine.kinematics.camera import Camera, camera_of
+from refine.kinematics import KinematicsConfig
+from refine.kinematics.camera import Camera, bearings_of, camera_of
 from refine.metrics import compute_metrics, load_truth
 from refine.noise import NoiseConfig, add_monocular_noise, to_raw
 
@@ -99,14 +101,16 @@ def test_mediapipe_landmarks_get_an_assumed_camera_unless_one_is_given_or_refuse
 
 def _run_against_truth(frame: str, with_camera: bool) -> tuple[dict, dict]:
     """Contacts and kinematics on the sample walk under ``frame`` noise with keypoints of the clean joints (3 px);
-    with or without the camera's intrinsics. Returns the metrics and the kinematic report."""
+    with or without the camera's intrinsics (and without a camera-frame input's bearings, so that the keypoints are
+    weighed against no image term at all). Returns the metrics and the kinematic report."""
     clean = refine.load(SAMPLES / "walk_truth.npz")
     raw = to_raw(add_monocular_noise(clean, frame, 4, NoiseConfig(image_from="clean")))
     if not with_camera:
         raw = dataclasses.replace(raw, extras={k: v for k, v in raw.extras.items() if k != "intrinsics"})
     motion = motion_from_raw(raw)
     truth = load_truth(SAMPLES / "walk_truth.npz")
-    config = dataclasses.replace(RunConfig(), stages=("contacts", "kinematics"))
+    config = dataclasses.replace(RunConfig(), stages=("contacts", "kinematics"),
+                                 kinematics=KinematicsConfig(bearings=False))
     out = refine.run(motion, config, truth).final
     metrics = compute_metrics(out.motion, out.floor, out.contacts, out.com, 70.0, None, truth, config.thresholds)
     return metrics, out.solver
@@ -138,3 +142,29 @@ def test_keypoints_the_joints_do_not_project_onto_are_refused_with_a_warning(cap
     no_camera = {**raw.extras, **{k: seen[k] for k in keys[:2]}}  # the same keypoints (the contacts use them)
     plain = refine.run(motion_from_raw(dataclasses.replace(raw, extras=no_camera)), config).final
     np.testing.assert_array_equal(out.motion.joints, plain.motion.joints)
+
+
+def test_a_camera_frame_input_keeps_its_bearings_and_its_depth_is_left_loose():
+    """Without keypoints, a camera-frame input is held across its camera's rays (its own bearings), not along them:
+    on a provided noisy walk in camera coordinates (depth drift along the rays) the fit comes closer to the truth."""
+    motion = refine.load(shared_path("forceplate_noisy", "rajagopal_walk__cam.npz"))
+    truth = load_truth(shared_path("forceplate", "rajagopal_walk.npz"))
+    contacts = refine.detect_contacts(motion)
+    fits = {b: refine.fit_kinematics(motion, contacts, KinematicsConfig(bearings=b)) for b in (False, True)}
+    assert "image" not in fits[False].report and fits[True].report["image"]["bearings"]
+    assert fits[True].report["image"]["bearing_error_mrad"] < 20.0  # the joints stay near their bearings
+    metrics = {b: compute_metrics(f.motion, f.floor, f.contacts, body_and_com(f.motion.joints, f.motion.joint_names,
+                                                                             70.0, "male")[1], 70.0, None, truth)
+               for b, f in fits.items()}
+    assert metrics[True]["w_mpjpe_mm"] < 0.85 * metrics[False]["w_mpjpe_mm"]  # measured: 60.6 -> 44.8 mm
+    for key in ("penetration_pct", "skate_pct", "float_pct"):
+        assert metrics[True][key] <= 2.0
+
+
+def test_bearings_are_taken_from_camera_frame_input_only():
+    clean = refine.load(SAMPLES / "walk_truth.npz")
+    frames = {f: motion_from_raw(to_raw(add_monocular_noise(clean, f, 4))) for f in ("world", "cam", "rootrel")}
+    weights = np.ones(clean.joints.shape[:2])
+    assert bearings_of(frames["world"], weights) is None and bearings_of(frames["rootrel"], weights) is None
+    bearings = bearings_of(frames["cam"], weights)
+    assert bearings is not None and bearings.camera.error_px(frames["cam"].joints, bearings.uv, bearings.weight) < 1e-9

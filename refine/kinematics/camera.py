@@ -12,6 +12,12 @@ rotation to +Z up, ``world_from_input``, is then the camera's orientation: R = R
 its global path also fixes t = 0 (the camera at the input's origin; the projection is blind to the loader's
 unit scale). A root-relative one has lost t with its path, and t is fitted to the current pose (:meth:`fitted_to`).
 Points nearer than ``MIN_DEPTH_M`` (or behind the camera) are not imaged: their residual is zero.
+
+A camera-frame input without keypoints (y down, the body in front of the origin: :func:`bearings_of`) still says
+where its camera is, and a monocular estimate is firm across the camera's rays and loose along them (its depth
+drifts). Its own joints, projected by a nominal camera (focal length ``BEARING_FOCAL_PX``, principal point 0),
+are then its keypoints: the term holds each joint's bearing from the camera, not its depth. Across the ray its
+scale is hypot(sigma_px z / f, sigma_model) (3.2 cm at 5 m with the defaults, about the shape term's 3 cm).
 """
 
 from __future__ import annotations
@@ -25,6 +31,9 @@ from ..motion import Motion
 
 MIN_DEPTH_M = 0.1
 IMAGE_MARGIN = 0.1  # keypoints this far (a fraction of the image size) outside the image are not used
+BEARING_FOCAL_PX = 1000.0  # the nominal camera of a camera-frame input's bearings
+MIN_CAMERA_DISTANCE_M = 1.0  # a camera-frame input has its body at least this far in front of the origin
+MAX_OFF_AXIS = 1.5  # and within this |x| / z, |y| / z of the optical axis (a 112 degree field of view)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,4 +146,20 @@ def keypoints_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
         size = np.asarray(size, dtype=float)[:2]
         with np.errstate(invalid="ignore"):
             ok &= np.all((uv >= -IMAGE_MARGIN * size) & (uv <= (1 + IMAGE_MARGIN) * size), axis=-1)
+    return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, confidence, 0.0))
+
+
+def bearings_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
+    """A camera-frame input's own joints as keypoints of a nominal camera at its origin (module docstring), or
+    None unless the input is in camera axes (y down, as the loader found or was told) with its global path and
+    its body (median pelvis) at least ``MIN_CAMERA_DISTANCE_M`` in front of the origin within ``MAX_OFF_AXIS``."""
+    if motion.root_relative or motion.source.get("up") != "-y":
+        return None
+    rotation = np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
+    camera = Camera(rotation, np.zeros(3), np.array([BEARING_FOCAL_PX, BEARING_FOCAL_PX, 0.0, 0.0]))
+    pelvis = np.nanmedian(camera.coordinates(motion.joints[:, 0]), axis=0)
+    if not (pelvis[2] >= MIN_CAMERA_DISTANCE_M and np.all(np.abs(pelvis[:2]) <= MAX_OFF_AXIS * pelvis[2])):
+        return None
+    uv, seen = camera.project(motion.joints)
+    ok = seen & np.isfinite(uv).all(axis=-1)
     return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, confidence, 0.0))

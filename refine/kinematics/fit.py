@@ -15,7 +15,7 @@ from ..contacts.schedule import ContactSchedule
 from ..floor import Floor, fit_floor, fit_plane
 from ..motion import Motion
 from ..signal import lowpass
-from .camera import Keypoints, keypoints_of
+from .camera import BEARING_FOCAL_PX, Keypoints, bearings_of, keypoints_of
 from .skeleton import IDX, Skeleton
 from .solve import FOOT, KinematicsConfig, Terms
 from .windows import solve_windows
@@ -112,10 +112,14 @@ def _image_mismatch(image: Keypoints, start: np.ndarray, config: KinematicsConfi
     return None
 
 
-def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray) -> dict[str, Any]:
-    """Mean reprojection error (pixels) of the fit, and of the input when it has its global path."""
+def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray, bearings: bool) -> dict[str, Any]:
+    """Mean reprojection error (pixels) of the fit, and of the input when it has its global path; for a
+    camera-frame input's bearings, the fit's mean angle from them (milliradians)."""
     if image is None:
         return {}
+    if bearings:
+        error_rad = image.camera.error_px(x, image.uv, image.weight) / BEARING_FOCAL_PX
+        return {"image": {"bearings": True, "bearing_error_mrad": 1000 * error_rad}}
     camera = image.camera.fitted_to(x, image.uv, image.weight)
     out = {"reprojection_px": camera.error_px(x, image.uv, image.weight),
            "camera_translation_m": camera.translation.tolist(),
@@ -128,7 +132,8 @@ def _image_report(image: Keypoints | None, motion: Motion, x: np.ndarray) -> dic
 def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: KinematicsConfig | None = None) -> KinematicFit:
     """Fit a constant-length, symmetric skeleton to ``motion`` that stands on a fitted floor with its
     contacting points planted (see :mod:`refine.kinematics.solve` for the terms). With image keypoints and
-    intrinsics (``motion.extras``, :mod:`refine.kinematics.camera`) the joints are also pulled onto the keypoints."""
+    intrinsics (``motion.extras``, :mod:`refine.kinematics.camera`) the joints are also pulled onto the keypoints;
+    without them, a camera-frame input's joints keep their bearings from its camera (``config.bearings``)."""
     config = config or KinematicsConfig()
     t0 = time.perf_counter()
     y = motion.joints
@@ -136,12 +141,17 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         y = y - motion["pelvis"][:, None]
     skel = Skeleton.from_joints(motion.joints)
     base_w = np.where(motion.synthesized[None, :], SYNTHESIZED_WEIGHT, np.clip(motion.confidence, 0.2, 1.0))
-    image = keypoints_of(motion, np.where(motion.synthesized[None, :], 0.0, base_w))  # no keypoint of a made-up joint
+    seen = np.where(motion.synthesized[None, :], 0.0, base_w)  # no keypoint of a made-up joint
+    image = keypoints_of(motion, seen)
+    bearings = image is None and config.bearings
+    if bearings:
+        image = bearings_of(motion, seen)
+        bearings = image is not None
     labels = contacts.labels.copy()
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
     if motion.root_relative:
         start = start - start[:, [0]] + initial_path(y, labels, motion.fps)[:, None]
-    image_off = None if image is None else _image_mismatch(image, start, config)
+    image_off = None if image is None or bearings else _image_mismatch(image, start, config)
     if image_off is not None:
         log.warning("image keypoints not used: %s (check --intrinsics and the file's frame)", image_off)
         image = None
@@ -168,7 +178,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
               "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
-              **_image_report(image, motion, x), **({"image": {"off": image_off}} if image_off else {})}
+              **_image_report(image, motion, x, bearings), **({"image": {"off": image_off}} if image_off else {})}
     log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped",
              report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]), report["seconds"],
              report["contacts_dropped"])

@@ -13,7 +13,8 @@ a scale in its own units (:class:`KinematicsConfig`):
     on floor  (n . (x_tp - p0) - s_tp) / floor_sigma          for a point in contact, s_tp its support's height
                                                               (0, or a raised level of the floor: a box top)
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
-    image     c_tj (pi(x_tj) - u_tj) / sigma_px               when image keypoints u and intrinsics are given
+    image     c_tj (pi(x_tj) - u_tj) / sigma_px               when image keypoints u and intrinsics are given, or
+                                                              the input is camera-frame (u: its own bearings)
                                                               (pi: the camera's projection, refine.kinematics.camera;
                                                               after the first solve, at the depths it started from)
     gauge     (|d| - 1) / 1                                    bone directions near unit length
@@ -88,6 +89,8 @@ class KinematicsConfig:
     reprojection_model_m: float = 0.02  # noise, and the model's error in metres seen at each point's depth
     huber_px: float = 15.0  # its Huber threshold (each solve, from the pose it starts at)
     image_mismatch_diagonals: float = 0.5  # keypoints this far (median) from the starting pose are not used
+    bearings: bool = True  # a camera-frame input without keypoints: hold its joints' bearings from the camera
+    # (firm across the camera's rays, loose along them; refine.kinematics.camera.bearings_of)
     image_depth_solves: int = 1  # solves whose image term sees depth through perspective; later ones project at
     # the depths they start from (the image's scale cue to depth is coarse: it sets the depths once)
     smooth_cutoff_hz: float = 6.0
