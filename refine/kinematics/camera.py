@@ -157,7 +157,7 @@ def bearings_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
         return None
     rotation = np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
     camera = Camera(rotation, np.zeros(3), np.array([BEARING_FOCAL_PX, BEARING_FOCAL_PX, 0.0, 0.0]))
-    pelvis = np.nanmedian(camera.coordinates(motion.joints[:, 0]), axis=0)
+    pelvis = np.nanmedian(camera.coordinates(motion["pelvis"]), axis=0)
     if not (pelvis[2] >= MIN_CAMERA_DISTANCE_M and np.all(np.abs(pelvis[:2]) <= MAX_OFF_AXIS * pelvis[2])):
         return None
     uv, seen = camera.project(motion.joints)

@@ -141,11 +141,11 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         y = y - motion["pelvis"][:, None]
     skel = Skeleton.from_joints(motion.joints)
     base_w = np.where(motion.synthesized[None, :], SYNTHESIZED_WEIGHT, np.clip(motion.confidence, 0.2, 1.0))
-    seen = np.where(motion.synthesized[None, :], 0.0, base_w)  # no keypoint of a made-up joint
-    image = keypoints_of(motion, seen)
+    keypoint_w = np.where(motion.synthesized[None, :], 0.0, base_w)  # no keypoint of a made-up joint
+    image = keypoints_of(motion, keypoint_w)
     bearings = image is None and config.bearings
     if bearings:
-        image = bearings_of(motion, seen)
+        image = bearings_of(motion, keypoint_w)
         bearings = image is not None
     labels = contacts.labels.copy()
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
