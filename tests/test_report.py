@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -12,6 +13,7 @@ import pytest
 from conftest import SAMPLES
 
 from refine import plots
+from refine.config import RunConfig
 from refine.io import load
 from refine.metrics import load_truth
 from refine.pipeline import run
@@ -116,3 +118,11 @@ def test_report_renders_in_headless_chromium(walk, tmp_path):
 
     # The figures were drawn: curves in the input's and the final stage's colours cover visible areas.
     assert share(plots.BEFORE) > 0.001 and share(plots.AFTER) > 0.001
+
+
+def test_report_says_whether_keypoints_or_the_inputs_own_bearings_were_matched(page):
+    """The world-frame sample has neither; the camera-frame sample is held to its bearings from the camera."""
+    assert "Image keypoints</th><td>not used (none)" in page
+    config = dataclasses.replace(RunConfig(), stages=("contacts", "kinematics"))
+    cam = run(load(SAMPLES / "walk_noisy_cam.npz"), config)
+    assert "the camera-frame input&#x27;s own bearings are held" in report_html(metrics_document(cam), cam)
