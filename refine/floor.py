@@ -13,6 +13,12 @@ from .skeletons import CONTACT_POINTS
 LEVEL_TOLERANCE_M = 0.05  # a point this far below a level may still stand on it (noise, a sinking fit)
 
 
+def tilt_from_up_deg(normal: np.ndarray) -> float:
+    """Angle of a normal (3,), any length, from +Z in degrees: atan2(|n x e_z|, n . e_z), exact near 0 (where
+    arccos of n_z / |n| loses half its digits)."""
+    return float(np.degrees(np.arctan2(np.hypot(normal[0], normal[1]), normal[2])))
+
+
 @dataclass(frozen=True)
 class Floor:
     """Plane {x : n . (x - p) = 0} with n the upward unit normal, and ``levels``: the heights (m, along n) of
@@ -58,7 +64,7 @@ class Floor:
         return np.linalg.norm(v - (v @ self.normal)[..., None] * self.normal, axis=-1)
 
     def tilt_deg(self) -> float:
-        return float(np.degrees(np.arccos(np.clip(self.normal[2], -1.0, 1.0))))
+        return tilt_from_up_deg(self.normal)
 
     def to_dict(self) -> dict:
         return {"normal": self.normal.tolist(), "point": self.point.tolist(), "method": self.method,
@@ -119,7 +125,7 @@ def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10
     single plane stands.
     """
     normal, point = fit_plane(points)
-    if np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))) <= max_tilt_deg:
+    if tilt_from_up_deg(normal) <= max_tilt_deg:
         return normal, point, ()
     order = np.argsort(points[:, 2])
     group = np.zeros(len(points), int)
@@ -155,7 +161,7 @@ def estimate_floor(motion: Motion, contacts: np.ndarray | None = None, max_tilt_
     if len(cand) < 3:
         return Floor.horizontal(float(np.min(pts[..., 2])))
     normal, point = fit_plane(cand)
-    if np.degrees(np.arccos(normal[2])) <= max_tilt_deg:
+    if tilt_from_up_deg(normal) <= max_tilt_deg:
         return Floor(normal, point, "huber plane on low foot points")
     return Floor(np.array([0.0, 0.0, 1.0]), np.array([*cand[:, :2].mean(axis=0), np.median(cand[:, 2])]),
                  "horizontal at median low foot point")

@@ -118,9 +118,19 @@ class Keypoints:
     weight: np.ndarray
     depth: np.ndarray | None = None  # (T, J): held depths of the projection, or None (each point's own)
 
+    @staticmethod
+    def where(ok: np.ndarray, camera: Camera, uv: np.ndarray, weight: np.ndarray) -> Keypoints:
+        """Keypoints uv (T, J, 2) with weights (T, J) where ``ok`` (T, J), absent (0) elsewhere."""
+        return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, weight, 0.0))
+
     def window(self, a: int, b: int) -> Keypoints:
         depth = None if self.depth is None else self.depth[a:b]
         return replace(self, uv=self.uv[a:b], weight=self.weight[a:b], depth=depth)
+
+
+def _input_rotation(motion: Motion) -> np.ndarray:
+    """R = R_in': the world-to-camera rotation of a camera-frame input (module docstring)."""
+    return np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
 
 
 def camera_of(motion: Motion) -> Camera | None:
@@ -129,8 +139,7 @@ def camera_of(motion: Motion) -> Camera | None:
     k = motion.extras.get("intrinsics")
     if k is None or motion.extras.get("image_joints") is None:
         return None
-    rotation = np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
-    return Camera(rotation, np.zeros(3), np.asarray(k, dtype=float), fixed=not motion.root_relative)
+    return Camera(_input_rotation(motion), np.zeros(3), np.asarray(k, dtype=float), fixed=not motion.root_relative)
 
 
 def keypoints_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
@@ -146,7 +155,7 @@ def keypoints_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
         size = np.asarray(size, dtype=float)[:2]
         with np.errstate(invalid="ignore"):
             ok &= np.all((uv >= -IMAGE_MARGIN * size) & (uv <= (1 + IMAGE_MARGIN) * size), axis=-1)
-    return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, confidence, 0.0))
+    return Keypoints.where(ok, camera, uv, confidence)
 
 
 def bearings_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
@@ -155,11 +164,9 @@ def bearings_of(motion: Motion, confidence: np.ndarray) -> Keypoints | None:
     its body (median pelvis) at least ``MIN_CAMERA_DISTANCE_M`` in front of the origin within ``MAX_OFF_AXIS``."""
     if motion.root_relative or motion.source.get("up") != "-y":
         return None
-    rotation = np.asarray(motion.world_from_input, dtype=float)[:3, :3].T
-    camera = Camera(rotation, np.zeros(3), np.array([BEARING_FOCAL_PX, BEARING_FOCAL_PX, 0.0, 0.0]))
+    camera = Camera(_input_rotation(motion), np.zeros(3), np.array([BEARING_FOCAL_PX, BEARING_FOCAL_PX, 0.0, 0.0]))
     pelvis = np.nanmedian(camera.coordinates(motion["pelvis"]), axis=0)
     if not (pelvis[2] >= MIN_CAMERA_DISTANCE_M and np.all(np.abs(pelvis[:2]) <= MAX_OFF_AXIS * pelvis[2])):
         return None
     uv, seen = camera.project(motion.joints)
-    ok = seen & np.isfinite(uv).all(axis=-1)
-    return Keypoints(camera, np.where(ok[..., None], uv, 0.0), np.where(ok, confidence, 0.0))
+    return Keypoints.where(seen & np.isfinite(uv).all(axis=-1), camera, uv, confidence)

@@ -85,7 +85,7 @@ class KinematicsConfig:
     height_weight: float = 1.0  # heights on top, as firm as the shape: the vertical path carries the body's
     # vertical acceleration (what the forces are made of) and drifts less than the horizontal one
     huber_m: float = 0.05
-    reprojection_sigma_px: float = 5.0  # the image term's scale (only with image keypoints and intrinsics): pixel
+    reprojection_sigma_px: float = 5.0  # the image term's scale (image keypoints with intrinsics, or bearings): pixel
     reprojection_model_m: float = 0.02  # noise, and the model's error in metres seen at each point's depth
     huber_px: float = 15.0  # its Huber threshold (each solve, from the pose it starts at)
     image_mismatch_diagonals: float = 0.5  # keypoints this far (median) from the starting pose are not used

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..body import estimate_bone_lengths
+from ..floor import tilt_from_up_deg
 
 
 def similarity(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> tuple[float, np.ndarray, np.ndarray]:
@@ -33,7 +34,7 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     (per-frame similarity alignment) and the feet error, in millimetres, over ``joints`` (mask (J,)).
     Frames where the truth is not finite for those joints are left out. With ``floor_normal`` (the floor
     fitted in pred's frame), also its angle in degrees from the truth's up (+Z) once turned by that rigid
-    alignment: the angle between R n and e_z (atan2 of |R n x e_z| and R n . e_z).
+    alignment (:func:`refine.floor.tilt_from_up_deg` of R n).
     """
     p, t = pred[:, joints], truth[:, joints]
     ok = np.isfinite(t).all(axis=(1, 2))
@@ -51,8 +52,7 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     if feet_idx.any():
         out["feet_error_mm"] = float(1000 * np.mean(np.linalg.norm(rigid[:, feet_idx] - t[:, feet_idx], axis=-1)))
     if floor_normal is not None:
-        n = R @ (floor_normal / np.linalg.norm(floor_normal))
-        out["floor_normal_error_deg"] = float(np.degrees(np.arctan2(np.hypot(n[0], n[1]), n[2])))  # exact near 0
+        out["floor_normal_error_deg"] = tilt_from_up_deg(R @ floor_normal)
     return out
 
 
