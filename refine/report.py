@@ -67,15 +67,21 @@ def _root_relative_fact(inp: dict) -> str:
 
 
 def _image_fact(inp: dict, kinematics: dict | None) -> str:
-    """Whether the kinematic fit matched image keypoints, and with which camera (or the input's bearings)."""
+    """Whether the kinematic fit matched image keypoints, and with which camera (or the input's bearings); why
+    not when it refused them, or when it did not run."""
+    image = (kinematics or {}).get("image") or {}
+    if image.get("bearings"):
+        return ("none; the camera-frame input's own bearings are held (camera at its origin, depth loose: "
+                "KinematicsConfig.bearings)")
     k = inp.get("intrinsics")
     if k is None:
-        if ((kinematics or {}).get("image") or {}).get("bearings"):
-            return ("none; the camera-frame input's own bearings are held (camera at its origin, depth loose: "
-                    "KinematicsConfig.bearings)")
         return f"not used ({inp.get('intrinsics_from', 'none')})"
-    camera = f"fx {k[0]:.0f}, fy {k[1]:.0f}, cx {k[2]:.0f}, cy {k[3]:.0f} px"
-    return f"matched by the kinematic fit; camera {camera} ({inp.get('intrinsics_from')})"
+    camera = f"camera fx {k[0]:.0f}, fy {k[1]:.0f}, cx {k[2]:.0f}, cy {k[3]:.0f} px ({inp.get('intrinsics_from')})"
+    if "off" in image:
+        return f"not used: {image['off']}; {camera}"
+    if kinematics is None:
+        return f"{camera}; the kinematic fit did not run"
+    return f"matched by the kinematic fit; {camera}"
 
 
 def json_safe(value: Any) -> Any:

@@ -18,6 +18,7 @@ from refine.kinematics import KinematicsConfig
 from refine.kinematics.camera import Camera, bearings_of, camera_of
 from refine.metrics import compute_metrics, load_truth
 from refine.noise import NoiseConfig, add_monocular_noise, to_raw
+from refine.report import metrics_document, report_html
 
 LOOK_ALONG_X = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # camera x right, y down, z = +X
 K = np.array([1000.0, 1100.0, 640.0, 360.0])
@@ -136,9 +137,11 @@ def test_keypoints_the_joints_do_not_project_onto_are_refused_with_a_warning(cap
     keys = ("image_keypoints", "image_size", "intrinsics")
     wrong = motion_from_raw(dataclasses.replace(raw, extras={**raw.extras, **{k: seen[k] for k in keys}}))
     config = dataclasses.replace(RunConfig(), stages=("contacts", "kinematics"))
-    out = refine.run(wrong, config).final
+    result = refine.run(wrong, config)
+    out = result.final
     assert "not this camera's coordinates" in out.solver["image"]["off"]
     assert "image keypoints not used" in caplog.text
+    assert "Image keypoints</th><td>not used: the joints project" in report_html(metrics_document(result), result)
     no_camera = {**raw.extras, **{k: seen[k] for k in keys[:2]}}  # the same keypoints (the contacts use them)
     plain = refine.run(motion_from_raw(dataclasses.replace(raw, extras=no_camera)), config).final
     np.testing.assert_array_equal(out.motion.joints, plain.motion.joints)
