@@ -99,6 +99,28 @@ def test_clean_mocap_goes_in_nearly_unchanged():
     assert err["w_mpjpe_mm"] < 20.0
 
 
+
+def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
+    """Contact labels on a swinging toe 7-9.5 cm up: a precise input disowns them (its fit's residual is
+    1 cm on this procedural walk, whose bones vary, so labels are held to 6 cm) and the toe keeps its height
+    there; a 3 cm noisy input keeps the 10 cm tolerance, within which such a height is noise."""
+    clean, feet = synthetic_walk(60.0)
+    labels = split_heel_toe(clean, feet)
+    toe = clean["l_toe"][:, 2] - clean["l_toe"][:, 2].min()
+    swing = np.flatnonzero(~feet[:, 0] & (toe > 0.07) & (toe < 0.095))
+    run = swing[: np.argmax(np.diff(swing) > 1) + 1]  # the first rising stretch of one swing
+    assert len(run) >= 3
+    labels[run, 1] = True
+    fit = fit_kinematics(clean, ContactSchedule(labels, None, "test"))
+    assert fit.report["fit_noise_m"] < 0.012
+    assert fit.report["contact_drop_above_m"] < 0.07
+    assert not fit.contacts.labels[run, 1].any()
+    height = fit.floor.height(fit.motion["l_toe"][run])
+    assert np.abs(height - toe[run]).max() < 0.015
+    noisy = fit_kinematics(_noisy(clean, 0.03), ContactSchedule(labels, None, "test"))
+    assert noisy.report["fit_noise_m"] > 0.02
+    assert noisy.report["contact_drop_above_m"] == pytest.approx(0.10)
+
 def test_tilted_floor_is_recovered():
     clean, feet = synthetic_walk(60.0, seconds=5.0)
     tilt = np.radians(3.0)

@@ -53,6 +53,16 @@ def _floor_from(x: np.ndarray, contacts: np.ndarray) -> Floor:
     return Floor(normal, point, f"huber plane on planted points of the kinematic fit{what}", levels)
 
 
+def vertical_noise(x: np.ndarray, y: np.ndarray, up: np.ndarray, weights: np.ndarray) -> float:
+    """The first pass's robust residual scale along ``up``, metres: 1.4826 median |n . (r_tj - r_t,pelvis)|,
+    r = x - y, over the joints of weight >= 0.5 (measured ones). The residual of a constant-length skeleton
+    sees the input's noise: 2-4 mm on ../shared/data/forceplate mocap, 22-24 mm on forceplate_noisy, 10-27 mm
+    on the MediaPipe estimates, whose errors keep the bones nearly rigid (hence KinematicsConfig's 6 sigma)."""
+    r = ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])) @ up
+    r = r[(weights >= 0.5) & np.isfinite(r)]
+    return float(1.4826 * np.median(np.abs(r))) if r.size else 0.0
+
+
 def initial_path(rel: np.ndarray, contacts: np.ndarray, fps: float) -> np.ndarray:
     """Root path (T, 3) that keeps planted points still, for input without a global path.
 
@@ -160,7 +170,11 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
-    disowned = labels & (floor.clearance(x[:, FOOT]) > config.drop_contact_above_m)
+    noise = vertical_noise(x, y, floor.normal, base_w)
+    drop_above = config.drop_contact_above_m  # a root-relative input's heights here are the start path's guess
+    if not motion.root_relative:  # an input with its path: its heights are as precise as its joints
+        drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))
+    disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
@@ -176,12 +190,13 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         floor = _floor_from(x, labels)
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
-              "contacts_dropped": int(disowned.sum()), "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
+              "contacts_dropped": int(disowned.sum()), "fit_noise_m": noise, "contact_drop_above_m": drop_above,
+              "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
               "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
               **_image_report(image, motion, x, bearings), **({"image": {"off": image_off}} if image_off else {})}
-    log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped",
-             report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]), report["seconds"],
-             report["contacts_dropped"])
+    log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped (more than %.0f mm "
+             "above the floor)", report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]),
+             report["seconds"], report["contacts_dropped"], 1000 * drop_above)
     checked = ContactSchedule(labels, contacts.scores, contacts.source + " (floor-checked)")
     return KinematicFit(refined, skel, floor, checked, report)
 

@@ -99,6 +99,9 @@ class KinematicsConfig:
     floor_sigma_m: float = 0.005
     penetration_sigma_m: float = 0.002
     drop_contact_above_m: float = 0.10  # labels this far above the floor of the first pass are dropped,
+    drop_contact_noise: float = 6.0  # or, for input with its global path, this many times the fit's own
+    drop_contact_min_m: float = 0.03  # vertical residual (robust sigma), at least this: clean input's labels
+    # are held to its precision
     drop_held_above_m: float = 0.03  # and those that a pass with the floor term leaves this far above it
     max_iterations: int = 30
     irls_rounds: int = 2
