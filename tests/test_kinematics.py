@@ -99,7 +99,6 @@ def test_clean_mocap_goes_in_nearly_unchanged():
     assert err["w_mpjpe_mm"] < 20.0
 
 
-
 def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     """Contact labels on a swinging toe 7-9.5 cm up: a precise input disowns them (its fit's residual is
     1 cm on this procedural walk, whose bones vary, so labels are held to 6 cm) and the toe keeps its height
@@ -120,6 +119,7 @@ def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     noisy = fit_kinematics(_noisy(clean, 0.03), ContactSchedule(labels, None, "test"))
     assert noisy.report["fit_noise_m"] > 0.02
     assert noisy.report["contact_drop_above_m"] == pytest.approx(0.10)
+
 
 def test_tilted_floor_is_recovered():
     clean, feet = synthetic_walk(60.0, seconds=5.0)
