@@ -56,7 +56,7 @@ def _floor_from(x: np.ndarray, contacts: np.ndarray) -> Floor:
 def vertical_noise(x: np.ndarray, y: np.ndarray, up: np.ndarray, weights: np.ndarray) -> float:
     """The first pass's robust residual scale along ``up``, metres: 1.4826 median |n . (r_tj - r_t,pelvis)|,
     r = x - y, over the joints of weight >= 0.5 (measured ones). The residual of a constant-length skeleton
-    sees the input's noise: 2-4 mm on ../shared/data/forceplate mocap, 22-24 mm on forceplate_noisy, 10-27 mm
+    sees the input's noise: 2-4 mm on ../shared/data/forceplate mocap, 21-26 mm on forceplate_noisy, 10-27 mm
     on the MediaPipe estimates, whose errors keep the bones nearly rigid (hence KinematicsConfig's 6 sigma)."""
     r = ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])) @ up
     r = r[(weights >= 0.5) & np.isfinite(r)]
