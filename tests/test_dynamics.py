@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from conftest import SAMPLES, shared_path
@@ -72,12 +74,12 @@ def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_th
     np.testing.assert_allclose(cop[:, :2], sol.com[:, :2], atol=0.01)
 
 
-def _hop(late: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
-    """A vertical hop: falling flight, 0.2 s of stance pushing with 2 body weights (c'' = +g) that
-    turns -v0 into +v0, rising flight. Touch-down and take-off fall on frames, which are labelled
-    stance (they carry half the push in the central difference). Returns the COM path, contacts with
-    the touch-down labelled ``late`` frames late, and the touch-down frame."""
-    t0, ts = 0.15, 0.2
+def _hop(late: int = 0, ts: float = 0.2) -> tuple[np.ndarray, np.ndarray, int]:
+    """A vertical hop: falling flight, ``ts`` s of stance pushing with 2 body weights (c'' = +g) that
+    turns -v0 into +v0 (v0 = g ts / 2), rising flight. Touch-down and take-off fall on frames, which are
+    labelled stance (they carry half the push in the central difference). Returns the COM path, contacts
+    with the touch-down labelled ``late`` frames late, and the touch-down frame."""
+    t0 = 0.15
     v0 = G * ts / 2
     t = np.arange(70) / FPS
     fall, tau, rise = np.minimum(t - t0, 0.0), np.clip(t - t0, 0.0, ts), np.maximum(t - t0 - ts, 0.0)
@@ -163,6 +165,43 @@ def test_windows_stitch_into_one_motion_that_obeys_the_dynamics_and_matches_the_
     feet = (slice(0, 2), slice(2, 4))
     foot = [stitched.forces[:, s, 2].sum(axis=1) - single.forces[:, s, 2].sum(axis=1) for s in feet]
     assert np.sqrt(np.mean(np.square(foot))) < 0.03 * ref.weight  # force-plate errors are 10-20 % (issue 5)
+
+
+def test_a_fast_landing_may_load_at_the_rate_its_speed_asks_for_and_a_slow_one_is_left_alone():
+    """A hop landing at 1.8 m/s (0.4 s of stance): through the impact the force-rate and jerk scales grow by
+    1.8, so through the landing the optimized COM follows the exact kinematic one more closely than under the
+    walking-rate prior, and the force comes closer to the true push.
+    A hop landing at 0.8 m/s (as running does) is not an impact."""
+    path, labels, touch = _hop(ts=0.4)
+    ref = _reference(path, labels)
+    ((frame, speed),) = ref.landings(labels)
+    assert frame == touch and speed == pytest.approx(G * 0.4 / 2 - G * 1.5 / FPS, rel=1e-6)
+    scale = ref.impact_scale(labels, 1.0, 0.1)
+    assert (scale[touch - 1: touch + 10] == speed).all()
+    assert (scale[: touch - 1] == 1.0).all() and (scale[touch + 10:] == 1.0).all()
+    on, off = (Problem(ref, DynamicsConfig(impact_speed_mps=v)).solve(labels) for v in (1.0, math.inf))
+    assert on.success and off.success
+    landing = slice(touch - 1, touch + 10)
+    gap = [np.linalg.norm(sol.com - ref.com, axis=1)[landing].mean() for sol in (on, off)]
+    assert gap[0] < 0.8 * gap[1]  # 3.3 and 4.5 mm
+    err = [np.abs(sol.forces[landing, :, 2].sum(axis=1) / ref.weight - 2.0).mean() for sol in (on, off)]
+    assert err[0] < err[1]  # the push is 2 body weights from the touch-down on
+    slow_path, slow_labels, _ = _hop()
+    slow = _reference(slow_path, slow_labels)
+    assert slow.landings(slow_labels)[0][1] < 1.0
+    assert (slow.impact_scale(slow_labels, 1.0, 0.1) == 1.0).all()
+
+
+def test_impacts_are_relaxed_for_precise_input_only():
+    """The kinematic fit's residual says how precise the input is: 2 mm (mocap) lets the landing load at
+    once, 2 cm (an estimate, whose touch-down frame is uncertain) keeps the smooth loading."""
+    path, labels, _ = _hop(ts=0.4)
+    motion, pose = _pose()
+    m = motion.with_joints(pose[None] + path[:, None], confidence=np.ones((len(path), len(pose))))
+    floor = _reference(path, labels).floor
+    for noise, impacts in ((0.002, 1), (0.02, 0)):
+        fit = KinematicFit(m, Skeleton.from_joints(m.joints), floor, ContactSchedule(labels), {"fit_noise_m": noise})
+        assert len(fit_dynamics(fit, mass=MASS).report["impacts"]) == impacts
 
 
 def test_a_flight_held_up_by_something_else_is_refused_and_a_free_fall_is_not():

@@ -31,7 +31,7 @@ def test_assembled_jacobian_gradient_and_hessian_match_casadi_on_the_whole_probl
     d = Derivatives(constraints, [c(ref, config) for c in COSTS], T, rows)
 
     x = rng.normal(size=d.x.numel())  # a generic point: nonlinear rows have non-zero curvature
-    q = ref.params(contacts, config.smooth_touchdown).ravel(order="F")
+    q = ref.params(contacts, config).ravel(order="F")
     lam_f, lam_g = 0.7, rng.normal(size=d.n_g)
 
     f, grad = d.functions["grad_f"](x, q)

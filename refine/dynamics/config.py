@@ -23,6 +23,13 @@ class DynamicsConfig:
         the better prior for estimated motion, whose contact timing is uncertain by a frame or two;
         off for exact data, where an impact may load a point within one frame.
     jerk_sigma_mps3 : COM jerk, m/s^3.
+    impact_speed_mps, impact_s, impact_noise_m : a touch-down that ends a flight faster than impact_speed_mps
+        (the kinematic COM's speed towards the floor) is an impact: from the step into it until impact_s after,
+        the force-rate and COM-jerk scales grow by speed / impact_speed_mps, so the landing may load at the rate
+        such a speed asks for. Running lands at 0.4-0.8 m/s (unchanged), the drop jump of ../shared/data at
+        1.9-2.4 m/s. Only for precise input, whose kinematic fit leaves a vertical residual (fit_noise_m) under
+        impact_noise_m (2-4 mm on mocap; 21-26 mm on estimated input, whose touch-down frame is uncertain by a
+        frame or two, so a sharp load would land at the wrong time).
     force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
     mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
     max_force_bw : upper bound of each point's normal force, body weights.
@@ -52,6 +59,9 @@ class DynamicsConfig:
     force_rate_sigma_bw_s: float = 20.0
     smooth_touchdown: bool = True
     jerk_sigma_mps3: float = 200.0
+    impact_speed_mps: float = 1.0
+    impact_s: float = 0.1
+    impact_noise_m: float = 0.005
     force_sigma_bw: float = 2.0
     mu: float = 0.7
     max_force_bw: float = 8.0

@@ -7,7 +7,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .part import Part
-from .reference import ANGMOM_K, COM_K, GRAVITY_MPS2, HELD, POINTS_K
+from .reference import ANGMOM_K, COM_K, GRAVITY_MPS2, HELD, IMPACT, POINTS_K
 from .variables import Frame
 
 
@@ -69,7 +69,8 @@ class PointTracking(Cost):
 
 class ForceRate(Cost):
     """|f_i,t+1 - f_i,t| fps / force_rate_sigma_bw_s (body weights per second); across touch-down and
-    lift-off too unless ``smooth_touchdown`` is off (then a touch-down may load a point at once)."""
+    lift-off too unless ``smooth_touchdown`` is off (then a touch-down may load a point at once); the scale
+    grows through an impact (:meth:`~refine.dynamics.reference.Reference.impact_scale`)."""
 
     name, window = "force rate", 2
     scale = "force_rate_sigma_bw_s"
@@ -83,14 +84,15 @@ class ComJerk(Cost):
     """|c'''| / jerk_sigma_mps3, written through the forces: the dynamics give c''_t = g F_t + g_vec
     (F_t the total force in body weights), so the third difference (c_t+2 - 3 c_t+1 + 3 c_t - c_t-1)
     fps^3 equals g fps (F_t+1 - F_t) at every feasible point. On the forces its Hessian is O(1)
-    instead of O(fps^6) on the COM, which keeps the KKT system well scaled."""
+    instead of O(fps^6) on the COM, which keeps the KKT system well scaled. Its scale grows through an impact
+    like the force rate's."""
 
     name, window = "com jerk", 2
     scale = "jerk_sigma_mps3"
 
     def residual(self, frames, params):
-        a, b = frames
-        return sum((b.f(i) - a.f(i) for i in range(4)), ca.SX.zeros(3)) * GRAVITY_MPS2 * self.ref.fps
+        (a, b), weight = frames, params[0][IMPACT]
+        return weight * sum((b.f(i) - a.f(i) for i in range(4)), ca.SX.zeros(3)) * GRAVITY_MPS2 * self.ref.fps
 
 
 class ForceRegularizer(Cost):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -54,6 +55,9 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     config = config or DynamicsConfig()
     t0 = time.perf_counter()
     fit = kinematic_fit
+    precise = fit.report.get("fit_noise_m", math.inf) < config.impact_noise_m
+    if not precise:  # estimated input: its touch-down frames are uncertain, landings keep the smooth loading
+        config = dataclasses.replace(config, impact_speed_mps=math.inf)
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
     held = unsupported_flights(ref, config.flight_min_s, config.flight_tolerance_m)
     if held:
@@ -84,7 +88,9 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "build_seconds": problem.build_seconds, "solve_seconds": first["seconds"],
               "timing_moves": moves, "timing_rounds": len({m["round"] for m in moves}),
               "seconds": time.perf_counter() - t0, "theta_max_deg": float(np.degrees(np.abs(sol.theta).max())),
-              "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()), **gaps}
+              "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()),
+              "impacts": [{"frame": t, "speed_mps": v} for t, v in ref.landings(sol.contacts)
+                          if v > config.impact_speed_mps], **gaps}
     log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
              report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
     source = fit.contacts.source + (" (dynamics timing)" if moves else "")

@@ -136,7 +136,7 @@ class Problem:
         lbx[:, :held] = ubx[:, :held] = np.asarray(head).T if held else 0.0
         lbx, ubx = lbx.ravel(order="F"), ubx.ravel(order="F")
         lbg, ubg = self.constraint_bounds(contacts, held)
-        params = ref.params(contacts, self.config.smooth_touchdown)
+        params = ref.params(contacts, self.config)
         q = params.ravel(order="F")
         x0 = self.initial_guess(ref, contacts, params) if warm is None else warm.x
         kw = {} if warm is None or warm.lam_g.size != lbg.size else {"lam_x0": warm.lam_x, "lam_g0": warm.lam_g}

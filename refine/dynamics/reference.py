@@ -19,10 +19,12 @@ from ..metrics.forces import GRAVITY_MPS2
 from ..motion import Motion
 from ..signal import com_acceleration
 from ..skeletons import CONTACT_POINTS
+from .config import DynamicsConfig
 
-N_PARAMS = 43
+N_PARAMS = 44
 COM_K, ANGMOM_K, INERTIA_INV, POINTS_K, HIPS_K = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 27), slice(27, 39)
 HELD = slice(39, 43)  # per point: force-rate weight from t to t+1 (see params)
+IMPACT = slice(43, 44)  # COM-jerk weight from t to t+1 (see params)
 HIP_OF = ("l_hip", "l_hip", "r_hip", "r_hip")
 KNEE_OF = ("l_knee", "l_knee", "r_knee", "r_knee")
 ANKLE_OF = ("l_ankle", "l_ankle", "r_ankle", "r_ankle")
@@ -88,19 +90,41 @@ class Reference:
         return replace(self, com=self.com[cut], inertia=self.inertia[cut], angmom=self.angmom[cut],
                        points=self.points[cut], hips=self.hips[cut], contacts=self.contacts[cut])
 
-    def params(self, contacts: np.ndarray, smooth_touchdown: bool = True) -> np.ndarray:
+    def landings(self, contacts: np.ndarray) -> list[tuple[int, float]]:
+        """Touch-downs that end a flight (no point in contact in the frame before): (frame, speed m/s of the
+        kinematic COM towards the floor over the last flight step)."""
+        air = ~contacts.any(axis=1)
+        h = self.com @ self.floor.normal
+        return [(int(t), float((h[t - 2] - h[t - 1]) * self.fps)) for t in np.flatnonzero(air[:-1] & ~air[1:]) + 1
+                if t >= 2]
+
+    def impact_scale(self, contacts: np.ndarray, speed_mps: float, seconds: float) -> np.ndarray:
+        """(T,) factor >= 1 on the force-rate and COM-jerk scales of each step t -> t+1: for a landing faster
+        than ``speed_mps`` (:meth:`landings`), speed / ``speed_mps`` from the step into the touch-down frame
+        until ``seconds`` after it; 1 elsewhere."""
+        scale = np.ones(self.n_frames)
+        n = max(1, round(seconds * self.fps))
+        for t, speed in self.landings(contacts):
+            if speed > speed_mps:
+                scale[t - 1: t + n] = np.maximum(scale[t - 1: t + n], speed / speed_mps)
+        return scale
+
+    def params(self, contacts: np.ndarray, config: DynamicsConfig) -> np.ndarray:
         """Per-frame numbers the parts read, (N_PARAMS, T): c_k (3), L_k (3), I_k^-1 (9, row-major),
         kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
-        and the force-rate weight of each point from t to t+1 (4): 1, or with ``smooth_touchdown``
-        off, 1 only while the schedule ``contacts`` (T, 4) keeps the point in stance."""
+        the force-rate weight of each point from t to t+1 (4) and the COM-jerk weight from t to t+1 (1).
+        The force-rate weight is 1, or with ``config.smooth_touchdown`` off, 1 only while the schedule
+        ``contacts`` (T, 4) keeps the point in stance; both weights are divided by :meth:`impact_scale`."""
         T = self.n_frames
         held = np.zeros((T, 4))
-        held[:-1] = 1.0 if smooth_touchdown else contacts[1:] & contacts[:-1]
+        held[:-1] = 1.0 if config.smooth_touchdown else contacts[1:] & contacts[:-1]
+        impact = 1.0 / self.impact_scale(contacts, config.impact_speed_mps, config.impact_s)
+        held *= impact[:, None]
         pts = (self.points - self.floor.point) @ self.frame
         pts[..., 2] = np.maximum(pts[..., 2], 0.0)
         hip = self.hips - self.com[:, None]
         return np.concatenate([self.com, self.angmom, np.linalg.inv(self.inertia).reshape(T, 9),
-                               pts.reshape(T, 12), hip.reshape(T, 12), held], axis=1).T
+                               pts.reshape(T, 12), hip.reshape(T, 12), held, impact[:, None]], axis=1).T
 
     @staticmethod
     def from_motion(motion: Motion, contacts: ContactSchedule, floor: Floor, mass: float,
