@@ -4,6 +4,8 @@ constraints. Each is a time integral sum_t dt |r_t / sigma|^2 with sigma from :c
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
 from .part import Part
@@ -85,13 +87,15 @@ class ComJerk(Cost):
     (F_t the total force in body weights), so the third difference (c_t+2 - 3 c_t+1 + 3 c_t - c_t-1)
     fps^3 equals g fps (F_t+1 - F_t) at every feasible point. On the forces its Hessian is O(1)
     instead of O(fps^6) on the COM, which keeps the KKT system well scaled. Its scale grows through an impact
-    like the force rate's."""
+    like the force rate's; with impacts off (``impact_speed_mps`` infinite) it has no per-step weight, so its
+    Hessian is a constant, summed once (:mod:`refine.dynamics.assembly`)."""
 
     name, window = "com jerk", 2
     scale = "jerk_sigma_mps3"
 
     def residual(self, frames, params):
-        (a, b), weight = frames, params[0][IMPACT]
+        a, b = frames
+        weight = params[0][IMPACT] if math.isfinite(self.config.impact_speed_mps) else 1.0
         return weight * sum((b.f(i) - a.f(i) for i in range(4)), ca.SX.zeros(3)) * GRAVITY_MPS2 * self.ref.fps
 
 

@@ -55,10 +55,12 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     config = config or DynamicsConfig()
     t0 = time.perf_counter()
     fit = kinematic_fit
-    precise = fit.report.get("fit_noise_m", math.inf) < config.impact_noise_m
-    if not precise:  # estimated input: its touch-down frames are uncertain, landings keep the smooth loading
-        config = dataclasses.replace(config, impact_speed_mps=math.inf)
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
+    # impacts only on precise input (an estimate's touch-down frames are uncertain by a frame or two) that lands
+    # fast somewhere; otherwise none at all, which also keeps the COM-jerk cost's Hessian a folded constant
+    precise = fit.report.get("fit_noise_m", math.inf) < config.impact_noise_m
+    if not (precise and any(v > config.impact_speed_mps for _, v in ref.landings(ref.contacts))):
+        config = dataclasses.replace(config, impact_speed_mps=math.inf)
     held = unsupported_flights(ref, config.flight_min_s, config.flight_tolerance_m)
     if held:
         spans = ", ".join(f"{f.start / ref.fps:.2f}-{f.stop / ref.fps:.2f} s ({100 * f.rms_m:.0f} cm off)"
