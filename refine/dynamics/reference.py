@@ -15,6 +15,7 @@ import numpy as np
 from ..body import BodyModel, estimate_bone_lengths, qpos_from_joints
 from ..contacts.schedule import ContactSchedule
 from ..floor import Floor
+from ..gaps import nan_runs
 from ..metrics.forces import GRAVITY_MPS2
 from ..motion import Motion
 from ..signal import com_acceleration
@@ -93,10 +94,9 @@ class Reference:
     def landings(self, contacts: np.ndarray) -> list[tuple[int, float]]:
         """Touch-downs that end a flight (no point in contact in the frame before): (frame, speed m/s of the
         kinematic COM towards the floor over the last flight step)."""
-        air = ~contacts.any(axis=1)
         h = self.com @ self.floor.normal
-        return [(int(t), float((h[t - 2] - h[t - 1]) * self.fps)) for t in np.flatnonzero(air[:-1] & ~air[1:]) + 1
-                if t >= 2]
+        return [(t, float((h[t - 2] - h[t - 1]) * self.fps)) for _, t in nan_runs(~contacts.any(axis=1))
+                if 2 <= t < self.n_frames]
 
     def impact_scale(self, contacts: np.ndarray, speed_mps: float, seconds: float) -> np.ndarray:
         """(T,) factor >= 1 on the force-rate and COM-jerk scales of each step t -> t+1: for a landing faster
