@@ -9,7 +9,7 @@ opensim     STEM.trc (joints as virtual markers, mm), STEM_grf.mot (per-foot for
 bvh         STEM.bvh: a hierarchy fitted to the refined joints (:func:`refine.io.bvh.write_bvh`,
             Y up, cm).
 csv, json   STEM.csv / STEM.json: one row per frame, columns :func:`table_columns` (time; joints;
-            contacts 0/1; contact forces; centre of mass; phases; phase amplitudes), with a header
+            contacts 0/1; contact forces and where they act; centre of mass; phases; phase amplitudes), with a header
             naming units (m, N, s) and frame (refine's world, +Z up, and the fitted floor).
 =========== =========================================================================================
 """
@@ -67,7 +67,7 @@ def _opensim(result: SavedResult, outdir: Path, stem: str) -> list[Path]:
     m = result.motion
     trc, mot, xml = outdir / f"{stem}.trc", outdir / f"{stem}_grf.mot", outdir / f"{stem}_grf.xml"
     write_trc(m, trc)
-    write_grf_mot(mot, _forces(result), np.stack([m[p] for p in CONTACT_POINTS], axis=1), result.floor, m.fps)
+    write_grf_mot(mot, _forces(result), result.force_points, result.floor, m.fps)
     write_external_loads(xml, mot.name)
     return [trc, mot, xml]
 
@@ -79,10 +79,12 @@ def _bvh(result: SavedResult, outdir: Path, stem: str) -> list[Path]:
 
 
 def table_columns(joint_names: tuple[str, ...]) -> list[str]:
-    """time, <joint>_x/y/z, contact_<point>, force_<point>_x/y/z, com_x/y/z, phase_<point>, phase_amplitude_<point>."""
+    """time, <joint>_x/y/z, contact_<point>, force_<point>_x/y/z, force_at_<point>_x/y/z (where that force acts),
+    com_x/y/z, phase_<point>, phase_amplitude_<point>."""
     xyz = [f"{j}_{a}" for j in joint_names for a in "xyz"]
     forces = [f"force_{p}_{a}" for p in CONTACT_POINTS for a in "xyz"]
-    return (["time", *xyz, *(f"contact_{p}" for p in CONTACT_POINTS), *forces, "com_x", "com_y", "com_z",
+    force_at = [f"force_at_{p}_{a}" for p in CONTACT_POINTS for a in "xyz"]
+    return (["time", *xyz, *(f"contact_{p}" for p in CONTACT_POINTS), *forces, *force_at, "com_x", "com_y", "com_z",
              *(f"phase_{p}" for p in CONTACT_POINTS), *(f"phase_amplitude_{p}" for p in CONTACT_POINTS)])
 
 
@@ -90,7 +92,8 @@ def _table(result: SavedResult) -> np.ndarray:
     m = result.motion
     T = m.n_frames
     return np.column_stack([np.arange(T) / m.fps, m.joints.reshape(T, -1), result.contacts.labels.astype(float),
-                            _forces(result).reshape(T, -1), result.com, result.phases, result.phase_amplitudes])
+                            _forces(result).reshape(T, -1), result.force_points.reshape(T, -1), result.com,
+                            result.phases, result.phase_amplitudes])
 
 
 def _header(result: SavedResult) -> dict:
@@ -100,7 +103,8 @@ def _header(result: SavedResult) -> dict:
             "frame": "refine world: right-handed, +Z up",
             "floor": {"normal": f.normal.tolist(), "point": f.point.tolist()},
             "fps": result.motion.fps, "mass_kg": result.mass, "stage": result.name,
-            "forces": "contact forces on the body at the contact points (zero in swing or without dynamics)",
+            "forces": "contact forces on the body at the contact points (zero in swing or without dynamics); "
+                      "force_at: where each acts (its point, or a standing toe's on the toes ahead of it)",
             "phases": "local motion phases of the contact points (Starke et al. 2020), see refine.phases"}
 
 

@@ -41,6 +41,7 @@ class StageOutput:
     body: BodyModel
     com: np.ndarray
     forces: np.ndarray | None = None
+    force_points: np.ndarray | None = None  # where each force acts; None: at the motion's contact points
     solver: dict[str, Any] = field(default_factory=dict)
 
 

@@ -3,7 +3,7 @@
 Each panel is one stage output (a :class:`~refine.pipeline.StageOutput` or a read-back
 :class:`~refine.io.result.SavedResult`): its body model (bone lengths of that motion) on a checker
 floor placed on that stage's floor plane, its four contact points lit green while in contact, and
-its contact forces as arrows from the points, ARROW_M_PER_BW metres per body weight. The camera
+its contact forces as arrows from where they act, ARROW_M_PER_BW metres per body weight. The camera
 looks from the side of the travel (or facing) direction, 30 degrees towards the front, and follows
 the pelvis smoothed over one second; every panel uses the same view, so they compare like for like.
 
@@ -69,6 +69,7 @@ class StageLike(Protocol):
     contacts: ContactSchedule
     floor: Floor
     forces: np.ndarray | None
+    force_points: np.ndarray | None
 
 
 def compare_output(path: str | Path, mass: float) -> StageLike:
@@ -186,6 +187,7 @@ class Panel:
         self.qpos = qpos_from_joints(body, m.joints[frames], m.joint_names)
         self.contacts = out.contacts.labels[frames]
         self.forces = None if out.forces is None else out.forces[frames] * (ARROW_M_PER_BW / (mass * GRAVITY_MPS2))
+        self.force_points = None if out.force_points is None else out.force_points[frames]
         pelvis = self.qpos[:, :3]
         extent = float(np.max(np.abs(pelvis[:, :2] - out.floor.point[:2]))) + 10.0
         rgba = BODY_RGBA.get(out.name, AFTER_RGBA)
@@ -237,8 +239,9 @@ class Panel:
             on = bool(self.contacts[k, i])
             self._add(mujoco.mjtGeom.mjGEOM_SPHERE, CONTACT_ON if on else CONTACT_OFF, point, 0.04 if on else 0.02)
             if self.forces is not None and np.linalg.norm(self.forces[k, i]) > MIN_FORCE_BW * ARROW_M_PER_BW:
+                start = point.copy() if self.force_points is None else self.force_points[k, i].copy()
                 self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, ARROW_RGBA, radius=FORCE_RADIUS_M,
-                          ends=(point.copy(), point + self.forces[k, i]))
+                          ends=(start, start + self.forces[k, i]))
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self.context)  # the contexts share one GL context
         mujoco.mjr_render(self.viewport, self.scene, self.context)
         mujoco.mjr_readPixels(self.rgb, None, self.viewport, self.context)

@@ -12,7 +12,7 @@ import pytest
 from conftest import REPO, SAMPLES
 
 from refine.cli import main
-from refine.io.writers import LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
+from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
 from refine.skeletons import CANONICAL_JOINTS
 
 
@@ -76,10 +76,10 @@ def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.html", "result.npz"]
     with np.load(out / "result.npz") as z:
-        assert sorted(z.files) == sorted((*RESULT_KEYS, *PHASE_KEYS, LEVEL_KEY))
+        assert sorted(z.files) == sorted((*RESULT_KEYS, *PHASE_KEYS, LEVEL_KEY, FORCE_POINTS_KEY))
         T = z["joints"].shape[0]
         assert z["contacts"].shape == (T, 4) and z["contacts"].dtype == bool
-        assert z["forces"].shape == (T, 4, 3) and z["com"].shape == (T, 3)
+        assert z["forces"].shape == z[FORCE_POINTS_KEY].shape == (T, 4, 3) and z["com"].shape == (T, 3)
         stage = str(z["stage"])
         assert float(z["mass"]) == pytest.approx(72.6)  # from the truth file
         weight = float(z["mass"]) * 9.81

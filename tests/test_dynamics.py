@@ -74,6 +74,38 @@ def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_th
     np.testing.assert_allclose(cop[:, :2], sol.com[:, :2], atol=0.01)
 
 
+def _on_one_forefoot(T: int = 200) -> Reference:
+    """The double-support pose with the right foot lifted 15 cm and the body moved over the left foot until its
+    COM is 3 cm ahead of the left toe point, held still on that toe alone (heel-toe 20 cm: its pad reaches 6 cm)."""
+    motion, pose = _pose()
+    pose = pose.copy()
+    at = {n: motion.index(n) for n in ("r_ankle", "r_heel", "r_toe", "l_ankle", "l_heel", "l_toe")}
+    pose[[at["r_ankle"], at["r_heel"], at["r_toe"]], 2] += 0.15
+    body = [j for j in range(len(pose)) if j not in (at["l_ankle"], at["l_heel"], at["l_toe"])]
+    for _ in range(4):  # the moved joints carry most of the mass: the COM converges in a few steps
+        com = body_and_com(pose[None], motion.joint_names, MASS)[1][0]
+        pose[body, :2] += pose[at["l_toe"], :2] + [0.03, 0.0] - com[:2]
+    contacts = np.zeros((T, 4), bool)
+    contacts[:, 1] = True
+    m = motion.with_joints(np.repeat(pose[None], T, axis=0), confidence=np.ones((T, len(pose))))
+    return Reference.from_motion(m, ContactSchedule(contacts), Floor.horizontal(float(pose[at["l_toe"], 2])), MASS)
+
+
+def test_a_toe_holds_the_body_still_on_its_pad_ahead_of_the_toe_point():
+    ref = _on_one_forefoot()
+    np.testing.assert_allclose(ref.com[0, :2] - ref.points[0, 1, :2], [0.03, 0.0], atol=1e-4)
+    mid = slice(50, 150)  # away from the ends, whose conditions are free
+    sol = Problem(ref, DynamicsConfig()).solve(ref.contacts)
+    assert sol.success
+    np.testing.assert_allclose(sol.forces[mid, 1], np.tile([0.0, 0.0, MASS * G], (100, 1)), atol=0.01 * MASS * G)
+    np.testing.assert_allclose(sol.force_points[mid, 1, :2], sol.com[mid, :2], atol=3e-3)  # under the COM
+    np.testing.assert_allclose(sol.com[mid], ref.com[mid], atol=3e-3)  # and the body stays where it is
+    np.testing.assert_array_equal(sol.force_points[:, [0, 2, 3]], sol.points[:, [0, 2, 3]])
+    # at the toe point itself, nothing under the COM can hold it still: the body moves instead
+    at_toe = Problem(ref, DynamicsConfig(toe_pad=0.0)).solve(ref.contacts)
+    assert at_toe.success and np.abs(at_toe.com[mid] - ref.com[mid]).max() > 0.01
+
+
 def _hop(late: int = 0, ts: float = 0.2) -> tuple[np.ndarray, np.ndarray, int]:
     """A vertical hop: falling flight, ``ts`` s of stance pushing with 2 body weights (c'' = +g) that
     turns -v0 into +v0 (v0 = g ts / 2), rising flight. Touch-down and take-off fall on frames, which are

@@ -12,13 +12,14 @@ from conftest import SAMPLES, shared_path
 
 from refine.cli import main
 from refine.config import RunConfig
+from refine.dynamics import DynamicsConfig
 from refine.export import FORMATS, export, table_columns
 from refine.floor import Floor
 from refine.io import load
 from refine.io.opensim import OSIM_FROM_REFINE, UNLOADED_N, foot_loads, read_external_loads, read_mot
 from refine.io.result import read_result
 from refine.io.trc import read_trc_markers
-from refine.io.writers import LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, write_result_npz
+from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, write_result_npz
 from refine.pipeline import run
 from refine.skeletons import CONTACT_POINTS
 
@@ -50,6 +51,26 @@ def _points(saved) -> np.ndarray:
     return np.stack([saved.motion[p] for p in CONTACT_POINTS], axis=1)
 
 
+def test_forces_act_at_their_points_or_on_the_toe_pads_ahead_of_them(saved):
+    """A heel's force acts at the heel; a toe's at the toe or up to toe_pad heel-toe lengths ahead of it along the
+    floor (the refined walk's push-offs use the pad)."""
+    points, at, n = _points(saved), saved.force_points, saved.floor.normal
+    stance = saved.contacts.labels
+    heels = np.linalg.norm(at - points, axis=2)[:, 0::2][stance[:, 0::2]]
+    assert heels.max() < 2e-3  # the recovery's foot gap (in swing a point carries no force, and goes its way)
+    for heel, toe in ((0, 1), (2, 3)):
+        on = stance[:, toe]
+        ahead = (at[:, toe] - points[:, toe])[on]
+        foot = (points[:, toe] - points[:, heel])[on]
+        length = np.linalg.norm(foot, axis=1).max()  # heel and toe hang on the ankle: their distance varies
+        distance = np.linalg.norm(ahead, axis=1)
+        assert distance.max() < DynamicsConfig().toe_pad * length + 2e-3
+        assert np.all(np.einsum("ij,ij->i", ahead, foot) > -2e-3 * length)  # ahead, not behind
+        assert np.abs(ahead @ n).max() < 2e-3  # along the floor
+        loaded = saved.forces[on, toe] @ n > 0.2 * saved.mass * 9.81
+        assert distance[loaded].max() > 0.1 * length  # used at push-off
+
+
 def _mot_vectors(labels: list[str], data: np.ndarray, prefix: str) -> np.ndarray:
     """Columns prefix + x, y, z of a .mot table, rotated back to refine's frame."""
     return data[:, [labels.index(prefix + a) for a in "xyz"]] @ OSIM_FROM_REFINE
@@ -57,7 +78,7 @@ def _mot_vectors(labels: list[str], data: np.ndarray, prefix: str) -> np.ndarray
 
 def test_result_npz_holds_phases(result_path, saved):
     with np.load(result_path) as z:
-        assert set(RESULT_KEYS) | set(PHASE_KEYS) | {LEVEL_KEY} == set(z.files)
+        assert set(RESULT_KEYS) | set(PHASE_KEYS) | {LEVEL_KEY, FORCE_POINTS_KEY} == set(z.files)
         T = z["joints"].shape[0]
         assert z["phases"].shape == z["phase_amplitudes"].shape == (T, 4)
         assert np.all((z["phases"] >= 0) & (z["phases"] < 1))
@@ -71,6 +92,7 @@ def test_a_result_without_phases_is_read_and_exported(result_path, saved, tmp_pa
     np.savez(tmp_path / "old.npz", **old)
     back = read_result(tmp_path / "old.npz")
     np.testing.assert_allclose(back.phases, saved.phases, atol=1e-12)
+    np.testing.assert_array_equal(back.force_points, _points(saved))  # at the contact points, as then
     assert [p.name for p in export(tmp_path / "old.npz", "csv", tmp_path)] == ["old.csv"]
     assert back.floor.levels == ()
 
@@ -98,7 +120,7 @@ def test_mot_wrench_equals_the_point_forces(saved, exported):
     c lies on the floor and the moment at c is along the floor normal (its horizontal part vanishes)."""
     _, labels, data = read_mot(exported[0] / "result_grf.mot")
     n, q = saved.floor.normal, saved.floor.point
-    points = _points(saved)
+    points = saved.force_points
     for prefix, (heel, toe) in FEET.values():
         F = _mot_vectors(labels, data, prefix + "ground_force_v")
         c = _mot_vectors(labels, data, prefix + "ground_force_p")
@@ -114,9 +136,10 @@ def test_mot_wrench_equals_the_point_forces(saved, exported):
 
 
 def test_cop_lies_between_heel_and_toe_when_both_are_loaded(saved, exported):
+    """Between the heel and where the toe's force acts (on its pad)."""
     _, labels, data = read_mot(exported[0] / "result_grf.mot")
     n = saved.floor.normal
-    points = _points(saved)
+    points = saved.force_points
     for prefix, (heel, toe) in FEET.values():
         c = _mot_vectors(labels, data, prefix + "ground_force_p")
         both = (saved.forces[:, heel] @ n > UNLOADED_N) & (saved.forces[:, toe] @ n > UNLOADED_N)
@@ -200,8 +223,8 @@ def test_bvh_round_trip_within_1mm(saved, exported):
 def _expected_rows(saved) -> np.ndarray:
     T = saved.motion.n_frames
     return np.column_stack([np.arange(T) / saved.motion.fps, saved.motion.joints.reshape(T, -1),
-                            saved.contacts.labels, saved.forces.reshape(T, -1), saved.com, saved.phases,
-                            saved.phase_amplitudes])
+                            saved.contacts.labels, saved.forces.reshape(T, -1), saved.force_points.reshape(T, -1),
+                            saved.com, saved.phases, saved.phase_amplitudes])
 
 
 def test_csv_has_the_stated_columns_units_and_frame(saved, exported):
@@ -211,7 +234,7 @@ def test_csv_has_the_stated_columns_units_and_frame(saved, exported):
     assert "+Z up" in comments[2] and "floor normal" in comments[2]
     rows = list(csv.reader(line for line in text if not line.startswith("#")))
     cols = table_columns(saved.motion.joint_names)
-    assert rows[0] == cols and len(cols) == 1 + 57 + 4 + 12 + 3 + 4 + 4
+    assert rows[0] == cols and len(cols) == 1 + 57 + 4 + 12 + 12 + 3 + 4 + 4
     values = np.array(rows[1:], dtype=float)
     np.testing.assert_allclose(values, _expected_rows(saved), rtol=0, atol=5e-7)
 

@@ -32,6 +32,11 @@ class DynamicsConfig:
         frame or two, so a sharp load would land at the wrong time).
     force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
     mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
+    toe_pad : how far ahead of the toe point a standing toe's force may act, in heel-toe lengths along the floor
+        (the toes' pad: the skeletons' toe point is the toe joint, and push-off loads the toes ahead of it; the
+        force plates' centre of pressure reaches 1.11-1.18 heel-toe lengths on three of the eight trials of
+        ../shared/data). The optimization places each standing toe's force on its pad, frame by frame; 0: at
+        the toe point.
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).
@@ -64,6 +69,7 @@ class DynamicsConfig:
     impact_noise_m: float = 0.005
     force_sigma_bw: float = 2.0
     mu: float = 0.7
+    toe_pad: float = 0.3
     max_force_bw: float = 8.0
     timing_rounds: int = 0  # off: see refine.dynamics.timing for why
     timing_demand_bw: float = 0.1

@@ -13,7 +13,7 @@ import numpy as np
 
 from .config import DynamicsConfig
 from .part import Part
-from .reference import ANGMOM_K, GRAVITY_MPS2, HIPS_K, INERTIA_INV, Reference
+from .reference import ANGMOM_K, GRAVITY_MPS2, HIPS_K, INERTIA_INV, PAD_K, Reference
 from .variables import Frame
 
 
@@ -62,16 +62,26 @@ class EndForces(Constraint):
 
 
 class AngularDynamics(Constraint):
-    """dL/dt = sum_i (p_i - c) x F_i by the trapezoid rule, in W x 1 m."""
+    """dL/dt = sum_i (a_i - c) x F_i by the trapezoid rule, in W x 1 m, with a_i where point i's force acts: the
+    point itself, or for a toe p_i + s d along its pad (:mod:`~refine.dynamics.variables`)."""
 
     name, window, rows = "angular dynamics", 2, 3
 
-    def torque_bw(self, fr: Frame) -> ca.SX:
-        return sum((ca.cross(self.world_point(fr, i) - fr.c, self.R @ fr.f(i)) for i in range(4)), ca.SX.zeros(3))
+    def torque_bw(self, fr: Frame, q: ca.SX) -> ca.SX:
+        pad = q[PAD_K]
+        out = ca.SX.zeros(3)
+        for i in range(4):
+            at = fr.p(i)
+            if i % 2:  # a toe
+                foot = i // 2
+                at = at + fr.pad(foot) * ca.vertcat(pad[2 * foot], pad[2 * foot + 1], 0)
+            out += ca.cross(self.p0 + self.R @ at - fr.c, self.R @ fr.f(i))
+        return out
 
     def expr(self, frames, params):
-        a, b = frames
-        return (b.angmom - a.angmom) * self.ref.fps / self.ref.weight - 0.5 * (self.torque_bw(a) + self.torque_bw(b))
+        (a, b), (qa, qb) = frames, params
+        return ((b.angmom - a.angmom) * self.ref.fps / self.ref.weight
+                - 0.5 * (self.torque_bw(a, qa) + self.torque_bw(b, qb)))
 
 
 class OrientationKinematics(Constraint):

@@ -100,11 +100,14 @@ class ComJerk(Cost):
 
 
 class ForceRegularizer(Cost):
-    """Tangential forces and the one free combination of the pyramid weights, / force_sigma_bw.
+    """Tangential forces, the one free combination of the pyramid weights and the toes' pad positions s,
+    / force_sigma_bw.
 
     |(f_t1, f_t2)| prefers the least friction among equal motions; beta_1 + beta_2 - beta_3 - beta_4
     is the direction of beta that changes no force (E has rank 3), held at 0 for a well-posed
-    problem. Normal forces are not penalized, so support is not biased below body weight."""
+    problem; s (<= 1), weighed like that many body weights, is free where its toe carries no force and is
+    otherwise left to the angular dynamics. Normal forces are not penalized, so support is not biased below
+    body weight."""
 
     name = "force regularizer"
     scale = "force_sigma_bw"
@@ -115,7 +118,7 @@ class ForceRegularizer(Cost):
         for i in range(4):
             b = fr.beta(i)
             rows += [fr.f(i)[:2], b[0] + b[1] - b[2] - b[3]]
-        return ca.vertcat(*rows)
+        return ca.vertcat(*rows, fr.pad(0), fr.pad(1))
 
 
 COSTS = (ComTracking, OrientationTracking, AngularMomentumTracking, PointTracking, ForceRate, ComJerk,

@@ -29,16 +29,19 @@ if TYPE_CHECKING:
     from ..pipeline import StageOutput
 
 log = logging.getLogger(__name__)
+LOADED_BW = 0.05  # a toe carrying more than this (body weights) counts in the report's toe-pad figures
 
 
 @dataclass(frozen=True, eq=False)
 class DynamicFit:
     """The final motion, its COM (exactly the optimized one), the contact forces that move it (T, 4, 3)
-    N world frame, the final contact schedule, the floor and the solver's report."""
+    N world frame and where each acts (T, 4, 3) (its contact point; a toe's on its pad, ahead of the toe),
+    the final contact schedule, the floor and the solver's report."""
 
     motion: Motion
     com: np.ndarray
     forces: np.ndarray
+    force_points: np.ndarray
     contacts: ContactSchedule
     floor: Floor
     report: dict[str, Any]
@@ -84,6 +87,8 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
             log.warning("dynamics: the contact-timing loop runs on one window only; skipped for this %d-window "
                         "input", sol.report["windows"])
     motion, gaps = recover_body(fit.motion, fit.skeleton, ref, sol)
+    loaded = sol.forces_bw[:, 1::2, 2] > LOADED_BW  # toes that carry a force
+    ahead = np.linalg.norm(sol.force_points - sol.points, axis=2)[:, 1::2][loaded]
     report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
               "windows": first.get("windows", 1), "window_frames": first.get("window_frames", ref.n_frames),
               "costs": sol.report["costs"], "variables": first["variables"], "constraints": first["constraints"],
@@ -92,12 +97,14 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "seconds": time.perf_counter() - t0, "theta_max_deg": float(np.degrees(np.abs(sol.theta).max())),
               "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()),
               "impacts": [{"frame": t, "speed_mps": v} for t, v in ref.landings(sol.contacts)
-                          if v > config.impact_speed_mps], **gaps}
+                          if v > config.impact_speed_mps],
+              "toe_pad_mean_m": float(ahead.mean()) if ahead.size else 0.0,
+              "toe_pad_max_m": float(ahead.max()) if ahead.size else 0.0, **gaps}
     log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
              report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
     source = fit.contacts.source + (" (dynamics timing)" if moves else "")
     schedule = ContactSchedule(sol.contacts, fit.contacts.scores, source)
-    return DynamicFit(motion, sol.com, sol.forces, schedule, fit.floor, report)
+    return DynamicFit(motion, sol.com, sol.forces, sol.force_points, schedule, fit.floor, report)
 
 
 def dynamics_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
@@ -108,4 +115,4 @@ def dynamics_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
     fit = KinematicFit(prev.motion, Skeleton.from_joints(prev.motion.joints), prev.floor, prev.contacts, prev.solver)
     dyn = fit_dynamics(fit, config.dynamics, prev.body.mass, config.sex)
     return dataclasses.replace(prev, name="dynamics", motion=dyn.motion, contacts=dyn.contacts, com=dyn.com,
-                               forces=dyn.forces, solver=dyn.report)
+                               forces=dyn.forces, force_points=dyn.force_points, solver=dyn.report)

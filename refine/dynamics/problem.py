@@ -25,7 +25,7 @@ from .assembly import Derivatives
 from .config import DynamicsConfig
 from .constraints import CONSTRAINTS, Constraint
 from .costs import COSTS
-from .reference import POINTS_K, Reference
+from .reference import PAD_K, POINTS_K, Reference
 from .variables import bounds, pack, unpack
 
 log = logging.getLogger(__name__)
@@ -42,6 +42,7 @@ class Solution:
     forces: np.ndarray  # (T, 4, 3) N, world
     forces_bw: np.ndarray  # (T, 4, 3) floor frame (t1, t2, n), body weights
     points: np.ndarray  # (T, 4, 3) contact points, world
+    force_points: np.ndarray  # (T, 4, 3) where each point's force acts, world: the point, a toe's along its pad
     contacts: np.ndarray  # (T, 4) the schedule solved for
     x: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
@@ -147,6 +148,9 @@ class Problem:
         frame = ref.frame
         forces = ref.weight * np.einsum("ab,tib->tia", frame, parts["forces_bw"])
         points = ref.floor.point + np.einsum("ab,tib->tia", frame, parts["points_floor"])
+        on_pad = np.zeros((T, 4, 3))
+        on_pad[:, 1::2, :2] = parts["pad"][..., None] * params[PAD_K].T.reshape(T, 2, 2)
+        force_points = points + np.einsum("ab,tib->tia", frame, on_pad)
         terms = np.asarray(self._terms(x, q)).ravel()
         report = {"status": stats["return_status"], "iterations": int(stats["iter_count"]),
                   "objective": float(sol["f"]), "seconds": time.perf_counter() - t0,
@@ -154,6 +158,6 @@ class Problem:
                   "costs": {c.name: float(t) for c, t in zip(self.costs, terms, strict=True)}}
         log.debug("dynamics NLP: %s in %d iterations, %.2f s", report["status"], report["iterations"],
                   report["seconds"])
-        return Solution(parts["c"], parts["L"], parts["theta"], forces, parts["forces_bw"], points,
+        return Solution(parts["c"], parts["L"], parts["theta"], forces, parts["forces_bw"], points, force_points,
                         contacts.copy(), x, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
                         report)

@@ -64,4 +64,4 @@ def _stitch(pieces: list[tuple[int, Solution]], T: int, W: int, seconds: float) 
               "windows": len(pieces), "window_frames": W,
               "iterations_per_window": [r["iterations"] for r in reports]}
     return Solution(cat("com"), cat("angmom"), cat("theta"), cat("forces"), cat("forces_bw"), cat("points"),
-                    cat("contacts"), x, np.zeros(0), np.zeros(0), report)
+                    cat("force_points"), cat("contacts"), x, np.zeros(0), np.zeros(0), report)

@@ -12,7 +12,8 @@ from ..errors import InputError
 from ..floor import Floor
 from ..motion import Motion
 from ..phases import local_phases
-from .writers import LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
+from ..skeletons import CONTACT_POINTS
+from .writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
 
 
 @dataclass(frozen=True, eq=False)
@@ -23,6 +24,7 @@ class SavedResult:
     floor: Floor
     com: np.ndarray
     forces: np.ndarray | None
+    force_points: np.ndarray  # (T, 4, 3) where each force acts (a toe's may be ahead of the toe point)
     mass: float
     phases: np.ndarray  # (T, 4) local motion phases of the contacts, in [0, 1)
     phase_amplitudes: np.ndarray  # (T, 4)
@@ -51,6 +53,8 @@ def read_result(path: str | Path) -> SavedResult:
     motion = Motion(d["joints"], tuple(str(n) for n in d["joint_names"]), float(d["fps"]),
                     world_from_input=d["world_from_input"], source={"path": str(path), "format": "result"})
     forces = d["forces"] if np.any(d["forces"]) else None
+    # written before force points were part of the result: the forces act at the contact points
+    force_points = d[FORCE_POINTS_KEY] if FORCE_POINTS_KEY in d else motion.select(CONTACT_POINTS)
     stage = str(d["stage"])
     if set(PHASE_KEYS) <= set(d):
         phases, amplitudes = d["phases"], d["phase_amplitudes"]
@@ -58,5 +62,5 @@ def read_result(path: str | Path) -> SavedResult:
         phases, amplitudes = local_phases(d["contacts"], motion.fps)
     return SavedResult(stage, motion, ContactSchedule(d["contacts"], None, f"result.npz ({stage})"),
                        Floor(d["floor_normal"], d["floor_point"], "result.npz",
-                             tuple(float(v) for v in d.get(LEVEL_KEY, ()))), d["com"], forces, float(d["mass"]),
-                       phases, amplitudes)
+                             tuple(float(v) for v in d.get(LEVEL_KEY, ()))), d["com"], forces, force_points,
+                       float(d["mass"]), phases, amplitudes)

@@ -22,6 +22,7 @@ RESULT_KEYS = ("joints", "joint_names", "fps", "contact_names", "contacts", "for
                "floor_point", "mass", "world_from_input", "stage")
 PHASE_KEYS = ("phases", "phase_amplitudes")  # written by this version; optional when reading
 LEVEL_KEY = "floor_levels"  # raised levels of the floor (m above it); optional when reading
+FORCE_POINTS_KEY = "force_points"  # where each force acts (T, 4, 3); optional when reading (then at the points)
 
 
 def result_arrays(result: Result) -> dict[str, np.ndarray]:
@@ -29,6 +30,7 @@ def result_arrays(result: Result) -> dict[str, np.ndarray]:
     out = result.final
     m = out.motion
     forces = out.forces if out.forces is not None else np.zeros((m.n_frames, 4, 3))
+    force_points = out.force_points if out.force_points is not None else m.select(CONTACT_POINTS)
     phases, amplitudes = local_phases(out.contacts.labels, m.fps)
     return {
         "joints": m.joints.astype(np.float64),
@@ -37,6 +39,7 @@ def result_arrays(result: Result) -> dict[str, np.ndarray]:
         "contact_names": np.array(CONTACT_POINTS),
         "contacts": out.contacts.labels.astype(bool),
         "forces": np.asarray(forces, dtype=np.float64),
+        FORCE_POINTS_KEY: np.asarray(force_points, dtype=np.float64),
         "com": np.asarray(out.com, dtype=np.float64),
         "floor_normal": out.floor.normal.astype(np.float64),
         "floor_point": out.floor.point.astype(np.float64),
