@@ -36,7 +36,7 @@ class DynamicsConfig:
         (the toes' pad: the skeletons' toe point is the toe joint, and push-off loads the toes ahead of it; the
         force plates' centre of pressure reaches 1.11-1.18 heel-toe lengths on three of the eight trials of
         ../shared/data). The optimization places each standing toe's force on its pad, frame by frame; 0: at
-        the toe point.
+        the toe point (a skeleton whose toe point is the foot's tip, as MediaPipe's foot index, may want 0).
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).

@@ -107,12 +107,11 @@ def unpack(x: np.ndarray, T: int, mu: float) -> dict[str, np.ndarray]:
             "points_floor": np.stack([z[:, P[i]] for i in range(4)], axis=1), "pad": z[:, PAD]}
 
 
-def pack(c: np.ndarray, angmom: np.ndarray, theta: np.ndarray, normal_bw: np.ndarray, points_floor: np.ndarray
-         ) -> np.ndarray:
+def pack(c: np.ndarray, angmom: np.ndarray, theta: np.ndarray, normal_bw: np.ndarray, points_floor: np.ndarray,
+         pad: np.ndarray) -> np.ndarray:
     """A solution vector (T * N_Z,) from trajectories, with normal forces (T, 4) spread evenly over
-    the pyramid edges (no tangential force) and the toes' forces at the toe points (s = 0)."""
+    the pyramid edges (no tangential force) and the toes' s (T, 2)."""
     T = len(c)
     beta = np.repeat(normal_bw[..., None] / 4, 4, axis=2)
-    z = np.concatenate([c, angmom, theta, beta.reshape(T, 16), points_floor.reshape(T, 12), np.zeros((T, 2))],
-                       axis=1)
+    z = np.concatenate([c, angmom, theta, beta.reshape(T, 16), points_floor.reshape(T, 12), pad], axis=1)
     return z.ravel()
