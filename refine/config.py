@@ -15,7 +15,7 @@ A config file mirrors the dataclasses::
     sigma_data_m = 0.03   # expected input noise, m
 
     [dynamics]
-    com_sigma_m = 0.02    # COM tracking scale, m
+    com_sigma_estimated_m = 0.04   # COM tracking scale for estimated input, m
 
     [thresholds]
     penetration_m = 0.02

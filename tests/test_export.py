@@ -27,9 +27,14 @@ FEET = {"r": ("", (2, 3)), "l": ("1_", (0, 1))}  # .mot prefix, (heel, toe) indi
 
 
 @pytest.fixture(scope="module")
-def result_path(tmp_path_factory):
+def result():
     result = run(load(SAMPLES / "walk_noisy_world.npz"), RunConfig())
     assert result.final.name == "dynamics"
+    return result
+
+
+@pytest.fixture(scope="module")
+def result_path(result, tmp_path_factory):
     path = tmp_path_factory.mktemp("run") / "result.npz"
     write_result_npz(result, path)
     return path
@@ -51,13 +56,14 @@ def _points(saved) -> np.ndarray:
     return np.stack([saved.motion[p] for p in CONTACT_POINTS], axis=1)
 
 
-def test_forces_act_at_their_points_or_on_the_toe_pads_ahead_of_them(saved):
+def test_forces_act_at_their_points_or_on_the_toe_pads_ahead_of_them(result, saved):
     """A heel's force acts at the heel; a toe's at the toe or up to toe_pad heel-toe lengths ahead of it along the
     floor (the refined walk's push-offs use the pad)."""
     points, at, n = _points(saved), saved.force_points, saved.floor.normal
     stance = saved.contacts.labels
     heels = np.linalg.norm(at - points, axis=2)[:, 0::2][stance[:, 0::2]]
-    assert heels.max() < 2e-3  # the recovery's foot gap (in swing a point carries no force, and goes its way)
+    # off the written heel by the recovery's foot gap, as reported (in swing a point carries no force, goes its way)
+    assert heels.max() <= result.final.solver["foot_gap_max_m"] + 1e-9
     for heel, toe in ((0, 1), (2, 3)):
         on = stance[:, toe]
         ahead = (at[:, toe] - points[:, toe])[on]

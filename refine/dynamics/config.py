@@ -13,8 +13,14 @@ from dataclasses import dataclass
 class DynamicsConfig:
     """Scales (the residual size that costs as much as one second of a unit residual) and limits.
 
-    com_sigma_m : COM tracking of the kinematic fit, m: about that COM's error on estimated input (at 1 cm
-        the forces followed its noise; refine bench: per-foot vGRF RMSE on forceplate_noisy 34 -> 29 % BW at 2 cm).
+    precise_noise_m : an input is precise (mocap) when its kinematic fit leaves a vertical residual (the
+        report's fit_noise_m) under this: 2-4 mm on the mocap of ../shared/data, 21-26 mm on its noisy copies
+        and 10-27 mm on the MediaPipe estimates. The COM scale and the impact rule below follow it.
+    com_sigma_m, com_sigma_estimated_m : COM tracking of the kinematic fit, m, for precise and for estimated
+        input: about that COM's error. On estimated input 4 cm (per-foot vGRF RMSE on the 18 noisy walking and
+        running files 17.4 % BW at 2 cm -> 16.0 at 4 cm, 16.1 at 6 cm; at 1 cm the forces followed the noise);
+        on precise input 2 cm (at 4 cm the clean drop jump's left foot 23.9 -> 28.2 % BW and its dynamics /
+        kinematics W-MPJPE 1.05 -> 1.15; 1 cm: better running, worse walking).
     orientation_sigma_rad : the body's extra rotation beyond the kinematic motion, rad.
     angmom_sigma : angular momentum tracking, kg m^2/s.
     point_sigma_m : stance contact points tracking the kinematic foot points, m.
@@ -23,13 +29,12 @@ class DynamicsConfig:
         the better prior for estimated motion, whose contact timing is uncertain by a frame or two;
         off for exact data, where an impact may load a point within one frame.
     jerk_sigma_mps3 : COM jerk, m/s^3.
-    impact_speed_mps, impact_s, impact_noise_m : a touch-down that ends a flight faster than impact_speed_mps
-        (the kinematic COM's speed towards the floor) is an impact: from the step into it until impact_s after,
-        the force-rate and COM-jerk scales grow by speed / impact_speed_mps, so the landing may load at the rate
-        such a speed asks for. Running lands at 0.4-0.8 m/s (unchanged), the drop jump of ../shared/data at
-        1.9-2.4 m/s. Only for precise input, whose kinematic fit leaves a vertical residual (fit_noise_m) under
-        impact_noise_m (2-4 mm on mocap; 21-26 mm on estimated input, whose touch-down frame is uncertain by a
-        frame or two, so a sharp load would land at the wrong time).
+    impact_speed_mps, impact_s : a touch-down that ends a flight faster than impact_speed_mps (the kinematic
+        COM's speed towards the floor) is an impact: from the step into it until impact_s after, the force-rate
+        and COM-jerk scales grow by speed / impact_speed_mps, so the landing may load at the rate such a speed
+        asks for. Running lands at 0.4-0.8 m/s (unchanged), the drop jump of ../shared/data at 1.9-2.4 m/s.
+        Only for precise input (on estimated input the touch-down frame is uncertain by a frame or two, so a
+        sharp load would land at the wrong time).
     force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
     mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
     toe_pad : how far ahead of the toe point a standing toe's force may act, in heel-toe lengths along the floor
@@ -57,7 +62,9 @@ class DynamicsConfig:
         the frames kept).
     """
 
+    precise_noise_m: float = 0.005
     com_sigma_m: float = 0.02
+    com_sigma_estimated_m: float = 0.04
     orientation_sigma_rad: float = 0.05
     angmom_sigma: float = 2.0
     point_sigma_m: float = 0.02
@@ -66,7 +73,6 @@ class DynamicsConfig:
     jerk_sigma_mps3: float = 200.0
     impact_speed_mps: float = 1.0
     impact_s: float = 0.1
-    impact_noise_m: float = 0.005
     force_sigma_bw: float = 2.0
     mu: float = 0.7
     toe_pad: float = 0.3

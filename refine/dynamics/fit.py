@@ -59,9 +59,12 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     t0 = time.perf_counter()
     fit = kinematic_fit
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
-    # impacts only on precise input (an estimate's touch-down frames are uncertain by a frame or two) that lands
-    # fast somewhere; otherwise none at all, which also keeps the COM-jerk cost's Hessian a folded constant
-    precise = fit.report.get("fit_noise_m", math.inf) < config.impact_noise_m
+    # an estimate's COM is tracked more loosely; impacts only on precise input (an estimate's touch-down frames are
+    # uncertain by a frame or two) that lands fast somewhere, otherwise none at all, which also keeps the COM-jerk
+    # cost's Hessian a folded constant
+    precise = fit.report.get("fit_noise_m", math.inf) < config.precise_noise_m
+    if not precise:
+        config = dataclasses.replace(config, com_sigma_m=config.com_sigma_estimated_m)
     if not (precise and any(v > config.impact_speed_mps for _, v in ref.landings(ref.contacts))):
         config = dataclasses.replace(config, impact_speed_mps=math.inf)
     held = unsupported_flights(ref, config.flight_min_s, config.flight_tolerance_m)
@@ -91,6 +94,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     ahead = np.linalg.norm(sol.force_points - sol.points, axis=2)[:, 1::2][loaded]
     report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
               "windows": first.get("windows", 1), "window_frames": first.get("window_frames", ref.n_frames),
+              "input_precision": "precise" if precise else "estimated", "com_sigma_m": config.com_sigma_m,
               "costs": sol.report["costs"], "variables": first["variables"], "constraints": first["constraints"],
               "build_seconds": problem.build_seconds, "solve_seconds": first["seconds"],
               "timing_moves": moves, "timing_rounds": len({m["round"] for m in moves}),
