@@ -31,8 +31,20 @@ class Constraint(Part):
         n = len(self.starts(len(contacts)))
         return np.zeros((self.rows, n)), np.zeros((self.rows, n))
 
+    def world(self, p: ca.SX) -> ca.SX:
+        """A point in floor coordinates, in the world."""
+        return self.p0 + self.R @ p
+
     def world_point(self, fr: Frame, i: int) -> ca.SX:
-        return self.p0 + self.R @ fr.p(i)
+        return self.world(fr.p(i))
+
+    def force_point(self, fr: Frame, q: ca.SX, i: int) -> ca.SX:
+        """Where point i's force acts, world: the point itself, or for a toe p_i + s d along its pad
+        (:mod:`~refine.dynamics.variables`; d from the frame's parameters ``q``)."""
+        if i % 2 == 0:
+            return self.world_point(fr, i)
+        foot, pad = i // 2, q[PAD_K]
+        return self.world(fr.p(i) + fr.pad(foot) * ca.vertcat(pad[2 * foot], pad[2 * foot + 1], 0))
 
     def total_force_bw(self, fr: Frame) -> ca.SX:
         return self.R @ (fr.f(0) + fr.f(1) + fr.f(2) + fr.f(3))
@@ -62,21 +74,14 @@ class EndForces(Constraint):
 
 
 class AngularDynamics(Constraint):
-    """dL/dt = sum_i (a_i - c) x F_i by the trapezoid rule, in W x 1 m, with a_i where point i's force acts: the
-    point itself, or for a toe p_i + s d along its pad (:mod:`~refine.dynamics.variables`)."""
+    """dL/dt = sum_i (a_i - c) x F_i by the trapezoid rule, in W x 1 m, with a_i where point i's force acts
+    (:meth:`Constraint.force_point`)."""
 
     name, window, rows = "angular dynamics", 2, 3
 
     def torque_bw(self, fr: Frame, q: ca.SX) -> ca.SX:
-        pad = q[PAD_K]
-        out = ca.SX.zeros(3)
-        for i in range(4):
-            at = fr.p(i)
-            if i % 2:  # a toe
-                foot = i // 2
-                at = at + fr.pad(foot) * ca.vertcat(pad[2 * foot], pad[2 * foot + 1], 0)
-            out += ca.cross(self.p0 + self.R @ at - fr.c, self.R @ fr.f(i))
-        return out
+        return sum((ca.cross(self.force_point(fr, q, i) - fr.c, self.R @ fr.f(i)) for i in range(4)),
+                   ca.SX.zeros(3))
 
     def expr(self, frames, params):
         (a, b), (qa, qb) = frames, params
