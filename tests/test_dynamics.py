@@ -106,6 +106,49 @@ def test_a_toe_holds_the_body_still_on_its_pad_ahead_of_the_toe_point():
     assert at_toe.success and np.abs(at_toe.com[mid] - ref.com[mid]).max() > 0.01
 
 
+def _weight_shift(T: int = 80) -> tuple[Reference, np.ndarray]:
+    """The double-support pose with its feet side by side and the COM over their middle, the body (all but the
+    feet) moving towards the left foot at 0.1 m/s (from rest over the first 0.2 s) until the sequence ends in
+    the middle of the shift; and the left foot's share of the load that its dynamics ask for (from the lateral
+    moment balance: CoP_y = c_y + (dL_x/dt - h F_y) / F_z)."""
+    motion, pose = _pose()
+    pose = pose.copy()
+    at = {n: motion.index(n) for n in motion.joint_names}
+    for part in ("ankle", "heel", "toe"):
+        pose[at["r_" + part], 0] = pose[at["l_" + part], 0]
+    feet = [at[f"{side}_{part}"] for side in "lr" for part in ("ankle", "heel", "toe")]
+    body = [j for j in range(len(pose)) if j not in feet]
+    middle = 0.5 * (pose[at["l_heel"], 0] + pose[at["l_toe"], 0])
+    for _ in range(4):
+        pose[body, 0] += middle - body_and_com(pose[None], motion.joint_names, MASS)[1][0, 0]
+    t = np.arange(T) / FPS
+    joints = np.repeat(pose[None], T, axis=0)
+    joints[:, body, 1] += np.where(t < 0.2, 0.25 * t**2, 0.1 * (t - 0.1))[:, None]
+    m = motion.with_joints(joints, confidence=np.ones(joints.shape[:2]))
+    floor = Floor.horizontal(float(pose[[at["l_heel"], at["l_toe"]], 2].min()))
+    ref = Reference.from_motion(m, ContactSchedule(np.ones((T, 4), bool)), floor, MASS)
+    acc, height = com_acceleration(ref.com, FPS), ref.com[:, 2] - floor.point[2]
+    moment = np.gradient(ref.angmom[:, 0], 1 / FPS) - height * MASS * acc[:, 1]
+    cop_y = ref.com[:, 1] + moment / (MASS * (G + acc[:, 2]))
+    y_left, y_right = pose[at["l_heel"], 1], pose[at["r_heel"], 1]
+    return ref, (cop_y - y_right) / (y_left - y_right)
+
+
+def test_the_load_keeps_moving_between_the_feet_to_the_last_frame():
+    """A force-rate prior at full strength would flatten the forces at the ends of the motion (a first-difference
+    penalty's natural boundary condition is zero slope): its scale grows near the ends, so a sequence that ends
+    in the middle of a weight shift keeps shifting to its last frame."""
+    ref, share = _weight_shift()
+    errors = []
+    for scale in (DynamicsConfig().ends_force_rate_scale, 1.0):
+        sol = Problem(ref, DynamicsConfig(ends_force_rate_scale=scale)).solve(ref.contacts)
+        assert sol.success
+        left = sol.forces[:, :2, 2].sum(axis=1) / sol.forces[:, :, 2].sum(axis=1)
+        errors.append(np.abs(left - share)[-10:].mean())
+        assert np.abs(left - share)[30:50].mean() < 0.03  # mid-shift either way
+    assert errors[0] < 0.035 and errors[1] > 1.5 * errors[0]  # 0.025 and 0.050 of the load
+
+
 def _hop(late: int = 0, ts: float = 0.2) -> tuple[np.ndarray, np.ndarray, int]:
     """A vertical hop: falling flight, ``ts`` s of stance pushing with 2 body weights (c'' = +g) that
     turns -v0 into +v0 (v0 = g ts / 2), rising flight. Touch-down and take-off fall on frames, which are

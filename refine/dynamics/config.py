@@ -35,6 +35,13 @@ class DynamicsConfig:
         asks for. Running lands at 0.4-0.8 m/s (unchanged), the drop jump of ../shared/data at 1.9-2.4 m/s.
         Only for precise input (on estimated input the touch-down frame is uncertain by a frame or two, so a
         sharp load would land at the wrong time).
+    ends_s, ends_force_rate_scale : over the first and last ends_s of the motion the force-rate scale grows
+        ends_force_rate_scale-fold. Near an end the COM tracking sees what a force does over a few frames only,
+        so the smoothness prior alone would hold the end forces nearly constant (a smoother's boundary bias:
+        the clean drop jump ends 0.11 s into a landing whose plates rise to 330 % BW, and its forces stayed at
+        165). On the eight clean force-plate trials of ../shared/data per-foot vGRF RMSE 12.2 / 9.7 -> 11.7 /
+        9.1 % BW (mean L / R; gait2354 14.1 / 14.8 -> 11.6 / 11.9, the drop jump's left 21.6 -> 17.9); relaxing
+        the COM jerk there as well followed the kinematic COM's noise instead (bmclab right 12.0 -> 13.1).
     force_sigma_bw : regularizer of tangential forces (and the pyramid weights' free direction), body weights.
     mu : friction coefficient (the pyramid uses mu / sqrt 2, inside the cone).
     toe_pad : how far ahead of the toe point a standing toe's force may act, in heel-toe lengths along the floor
@@ -73,6 +80,8 @@ class DynamicsConfig:
     jerk_sigma_mps3: float = 200.0
     impact_speed_mps: float = 1.0
     impact_s: float = 0.1
+    ends_s: float = 0.1
+    ends_force_rate_scale: float = 5.0
     force_sigma_bw: float = 2.0
     mu: float = 0.7
     toe_pad: float = 0.3

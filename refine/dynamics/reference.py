@@ -58,6 +58,7 @@ class Reference:
     reach: np.ndarray  # (4,) hip-to-point distance the leg cannot exceed, m
     heel_toe: np.ndarray  # (2,) heel-toe distance per foot, m
     body: BodyModel
+    ends: tuple[bool, bool] = (True, True)  # whether the first / last frame is an end of the motion (not a seam)
 
     @property
     def n_frames(self) -> int:
@@ -87,10 +88,12 @@ class Reference:
         return ((com_acceleration(self.com, self.fps) - self.gravity) @ self.frame[:, 2]) / GRAVITY_MPS2
 
     def window(self, start: int, stop: int) -> Reference:
-        """Frames [start, stop) with the same constants (fps, mass, floor, reach, heel-toe, body)."""
+        """Frames [start, stop) with the same constants (fps, mass, floor, reach, heel-toe, body); an end of the
+        window is an end of the motion only where it is one here."""
         cut = slice(start, stop)
+        ends = (self.ends[0] and start <= 0, self.ends[1] and stop >= self.n_frames)
         return replace(self, com=self.com[cut], inertia=self.inertia[cut], angmom=self.angmom[cut],
-                       points=self.points[cut], hips=self.hips[cut], contacts=self.contacts[cut])
+                       points=self.points[cut], hips=self.hips[cut], contacts=self.contacts[cut], ends=ends)
 
     def landings(self, contacts: np.ndarray) -> list[tuple[int, float]]:
         """Touch-downs that end a flight (no point in contact in the frame before): (frame, speed m/s of the
@@ -110,18 +113,30 @@ class Reference:
                 scale[t - 1: t + n] = np.maximum(scale[t - 1: t + n], speed / speed_mps)
         return scale
 
+    def end_scale(self, seconds: float, factor: float) -> np.ndarray:
+        """(T,) factor on the force-rate scale of each step t -> t+1: ``factor`` over the first and last
+        ``seconds`` of the motion (a window's seam is no end), 1 elsewhere."""
+        scale = np.ones(self.n_frames)
+        n = min(round(seconds * self.fps), self.n_frames)
+        if n and self.ends[0]:
+            scale[:n] = factor
+        if n and self.ends[1]:
+            scale[-n - 1:] = factor
+        return scale
+
     def params(self, contacts: np.ndarray, config: DynamicsConfig) -> np.ndarray:
         """Per-frame numbers the parts read, (N_PARAMS, T): c_k (3), L_k (3), I_k^-1 (9, row-major),
         kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
         the force-rate weight of each point from t to t+1 (4), the COM-jerk weight from t to t+1 (1) and each
         foot's toe pad (2 x 2): ``config.toe_pad`` x (toe - heel) of the kinematic points along the floor (u, v).
         The force-rate weight is 1, or with ``config.smooth_touchdown`` off, 1 only while the schedule
-        ``contacts`` (T, 4) keeps the point in stance; both weights are divided by :meth:`impact_scale`."""
+        ``contacts`` (T, 4) keeps the point in stance; both weights are divided by :meth:`impact_scale`, the
+        force-rate weight also by :meth:`end_scale`."""
         T = self.n_frames
         held = np.zeros((T, 4))
         held[:-1] = 1.0 if config.smooth_touchdown else contacts[1:] & contacts[:-1]
         impact = 1.0 / self.impact_scale(contacts, config.impact_speed_mps, config.impact_s)
-        held *= impact[:, None]
+        held *= (impact / self.end_scale(config.ends_s, config.ends_force_rate_scale))[:, None]
         pts = (self.points - self.floor.point) @ self.frame
         pts[..., 2] = np.maximum(pts[..., 2], 0.0)
         hip = self.hips - self.com[:, None]
