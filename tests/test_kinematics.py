@@ -16,6 +16,7 @@ from refine.contacts.labels import split_heel_toe
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
 from refine.kinematics.camera import Camera, Keypoints
+from refine.kinematics.fit import lifted_stance_edges
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
 from refine.kinematics.solve import (
     N_Q,
@@ -99,6 +100,20 @@ def test_clean_mocap_goes_in_nearly_unchanged():
     assert err["w_mpjpe_mm"] < 20.0
 
 
+def test_a_precise_input_keeps_its_own_path():
+    """The planted feet carry an estimate's path; a precise input's path is its own: its pelvis stays within
+    1 cm of the input's (5 mm here), where at an estimate's absolute weight it drifts 2.5 cm along the walk."""
+    truth = np.load(SAMPLES / "walk_truth.npz")
+    clean = refine.load(SAMPLES / "walk_truth.npz")
+    drift = []
+    for weight in (KinematicsConfig().absolute_weight_precise, KinematicsConfig().absolute_weight):
+        config = dataclasses.replace(KinematicsConfig(), absolute_weight_precise=weight)
+        fit = fit_kinematics(clean, _schedule(clean, truth["contact"]), config)
+        assert fit.report["input_precision"] == "precise"
+        drift.append(np.abs(fit.motion["pelvis"] - clean["pelvis"]).max())
+    assert drift[0] < 0.01 and drift[1] > 0.02
+
+
 def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     """Contact labels on a swinging toe 7-9.5 cm up: a precise input disowns them (its fit's residual is
     1 cm on this procedural walk, whose bones vary, so labels are held to 6 cm) and the toe keeps its height
@@ -119,6 +134,36 @@ def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     noisy = fit_kinematics(_noisy(clean, 0.03), ContactSchedule(labels, None, "test"))
     assert noisy.report["fit_noise_m"] > 0.02
     assert noisy.report["contact_drop_above_m"] == pytest.approx(0.10)
+
+
+def test_labels_lingering_at_the_ends_of_a_mocap_stance_are_trimmed_and_the_feet_follow_the_input():
+    """The classifier holds bmclab_walk1's heels through the start of heel-off and lays its toes down a
+    frame or two early, 1.5-3 cm above their level in those stances, which the 3 cm floor rule keeps:
+    pinned there, the fit pulls those points 2 cm below the input. Trimmed, they follow it."""
+    motion = refine.load(shared_path("forceplate", "bmclab_walk1.npz"))
+    contacts = refine.detect_contacts(motion)
+    fit = fit_kinematics(motion, contacts)
+    pinned = fit_kinematics(motion, contacts, dataclasses.replace(KinematicsConfig(), edge_lift_min_m=np.inf))
+    trimmed = pinned.contacts.labels & ~fit.contacts.labels
+    assert trimmed.sum() >= 20 and not (fit.contacts.labels & ~pinned.contacts.labels).any()
+    names = ("l_heel", "l_toe", "r_heel", "r_toe")
+    given = fit.floor.height(motion.select(names))
+    gap = [np.abs(f.floor.height(f.motion.select(names)) - given)[trimmed].mean() for f in (fit, pinned)]
+    assert gap[0] < 0.008 and gap[1] > 0.015  # 5.6 and 19 mm
+
+
+def test_only_the_ends_of_a_stance_that_rise_are_trimmed():
+    labels = np.zeros((50, 4), bool)
+    labels[10:40, 0] = True
+    heights = np.zeros((50, 4))
+    heights[10:12, 0] = 0.02  # touch-down still above the stance's level
+    heights[25, 0] = 0.03  # a blip inside the stance
+    heights[35:40, 0] = np.linspace(0.0, 0.04, 5)  # heel-off
+    lifted = lifted_stance_edges(labels, heights, 0.015)
+    np.testing.assert_array_equal(np.flatnonzero(lifted[:, 0]), [10, 11, 37, 38, 39])
+    assert not lifted[:, 1:].any()
+    heights[10:40, 0] = 0.05  # a stance wholly above its own level cannot be: nothing trimmed
+    assert not lifted_stance_edges(labels, heights, 0.015).any()
 
 
 def test_tilted_floor_is_recovered():

@@ -13,6 +13,7 @@ import numpy as np
 from ..body import body_and_com
 from ..contacts.schedule import ContactSchedule
 from ..floor import Floor, fit_floor, fit_plane
+from ..gaps import nan_runs
 from ..motion import Motion
 from ..signal import lowpass
 from .camera import BEARING_FOCAL_PX, Keypoints, bearings_of, keypoints_of
@@ -84,6 +85,31 @@ def initial_path(rel: np.ndarray, contacts: np.ndarray, fps: float) -> np.ndarra
         height = -(rel[:, FOOT, 2] * contacts).sum(axis=1)[have] / n[have]
         path[:, 2] = np.interp(t, t[have], height)
     return path - path[0]
+
+
+def lifted_stance_edges(labels: np.ndarray, heights: np.ndarray, lift: float) -> np.ndarray:
+    """(T, 4) the frames at either end of each stance of ``labels`` (T, 4) whose point stands more than ``lift``
+    above its own level in that stance (the median of ``heights`` (T, 4) over it), from each end inwards up to
+    the first frame that does not: the stance's core is kept whatever its ends do."""
+    lifted = np.zeros(labels.shape, dtype=bool)
+    for i in range(labels.shape[1]):
+        for a, b in nan_runs(labels[:, i]):
+            h = heights[a:b, i]
+            above = h > np.nanmedian(h) + lift if np.isfinite(h).any() else np.zeros(b - a, dtype=bool)
+            if above.all():
+                continue
+            first, last = int(np.argmin(above)), b - a - int(np.argmin(above[::-1]))
+            lifted[a:a + first, i] = lifted[a + last:b, i] = True
+    return lifted
+
+
+def _onto_input_path(q: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Parameters q whose poses x (T, J, 3) are each moved by the mean of y - x over the joints (weights w (T, J)):
+    the poses kept, the input's path taken."""
+    gap = np.where(np.isfinite(y), y - x, 0.0)
+    moved = q.copy()
+    moved[:, :3] += (w[..., None] * gap).sum(axis=1) / w.sum(axis=1, keepdims=True)
+    return moved
 
 
 def _huber_weights(x: np.ndarray, y: np.ndarray, delta: float) -> np.ndarray:
@@ -171,10 +197,18 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
     noise = vertical_noise(x, y, floor.normal, base_w)
+    precise = noise < config.precise_noise_m  # (a root-relative input has no path to hold)
+    if precise:  # its path is the input's; the next pass starts on it (this one let the planted feet bend it)
+        config = dataclasses.replace(config, absolute_weight=config.absolute_weight_precise)
+        if not motion.root_relative:
+            q = _onto_input_path(q, x, y, base_w)
     drop_above = config.drop_contact_above_m  # a root-relative input's heights here are the start path's guess
     if not motion.root_relative:  # an input with its path: its heights are as precise as its joints
         drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))
     disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
+    if not motion.root_relative:
+        lift = max(config.drop_contact_noise * noise, config.edge_lift_min_m)
+        disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
@@ -191,6 +225,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "fit_noise_m": noise, "contact_drop_above_m": drop_above,
+              "input_precision": "precise" if precise else "estimated",
               "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
               "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
               **_image_report(image, motion, x, bearings), **({"image": {"off": image_off}} if image_off else {})}

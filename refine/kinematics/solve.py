@@ -82,6 +82,9 @@ class KinematicsConfig:
 
     sigma_data_m: float = 0.03
     absolute_weight: float = 0.1  # absolute positions beside the shape: the planted feet carry the path
+    absolute_weight_precise: float = 1.0  # on precise input (below) as firm as the shape: its path is as exact as its
+    # joints, and the planted feet would bend it (clean mocap's path drifted 3 cm along the walk, W-MPJPE 25 mm)
+    precise_noise_m: float = 0.005  # a first pass leaving a vertical residual under this: precise input (mocap)
     height_weight: float = 1.0  # heights on top, as firm as the shape: the vertical path carries the body's
     # vertical acceleration (what the forces are made of) and drifts less than the horizontal one
     huber_m: float = 0.05
@@ -103,6 +106,11 @@ class KinematicsConfig:
     drop_contact_min_m: float = 0.03  # vertical residual (robust sigma), at least this: clean input's labels
     # are held to its precision
     drop_held_above_m: float = 0.03  # and those that a pass with the floor term leaves this far above it
+    edge_lift_min_m: float = 0.015  # and, for input with its path, a stance's end frames whose input point is
+    # drop_contact_noise x the residual, at least this, above its own level in that stance: a heel rising into
+    # push-off, a toe coming down, while the label lingers (the classifier's, 1.5-3 cm up on bmclab_walk1). On
+    # the 8 clean force-plate trials per-foot vGRF RMSE 12.0 / 9.8 -> 11.7 / 9.1 % BW (running 13.5 / 11.1 ->
+    # 11.0 / 8.2; at 1 cm, measured with the estimate's path weight, running kept 13.3 / 11.3)
     max_iterations: int = 30
     irls_rounds: int = 2
     tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
