@@ -74,9 +74,10 @@ def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_th
     np.testing.assert_allclose(cop[:, :2], sol.com[:, :2], atol=0.01)
 
 
-def _on_one_forefoot(T: int = 200) -> Reference:
+def _on_the_left_foot(over: np.ndarray, standing: list[int], T: int = 200) -> Reference:
     """The double-support pose with the right foot lifted 15 cm and the body moved over the left foot until its
-    COM is 3 cm ahead of the left toe point, held still on that toe alone (heel-toe 20 cm: its pad reaches 6 cm)."""
+    COM is above ``over`` + the left toe point along the floor, held still on the points ``standing``
+    (heel-toe 20 cm along x: the toe's pad reaches 6 cm ahead, the sole 3 cm either side)."""
     motion, pose = _pose()
     pose = pose.copy()
     at = {n: motion.index(n) for n in ("r_ankle", "r_heel", "r_toe", "l_ankle", "l_heel", "l_toe")}
@@ -84,11 +85,16 @@ def _on_one_forefoot(T: int = 200) -> Reference:
     body = [j for j in range(len(pose)) if j not in (at["l_ankle"], at["l_heel"], at["l_toe"])]
     for _ in range(4):  # the moved joints carry most of the mass: the COM converges in a few steps
         com = body_and_com(pose[None], motion.joint_names, MASS)[1][0]
-        pose[body, :2] += pose[at["l_toe"], :2] + [0.03, 0.0] - com[:2]
+        pose[body, :2] += pose[at["l_toe"], :2] + over - com[:2]
     contacts = np.zeros((T, 4), bool)
-    contacts[:, 1] = True
+    contacts[:, standing] = True
     m = motion.with_joints(np.repeat(pose[None], T, axis=0), confidence=np.ones((T, len(pose))))
     return Reference.from_motion(m, ContactSchedule(contacts), Floor.horizontal(float(pose[at["l_toe"], 2])), MASS)
+
+
+def _on_one_forefoot(T: int = 200) -> Reference:
+    """Still on the left toe alone, the COM 3 cm ahead of it."""
+    return _on_the_left_foot(np.array([0.03, 0.0]), [1], T)
 
 
 def test_a_toe_holds_the_body_still_on_its_pad_ahead_of_the_toe_point():
@@ -104,6 +110,23 @@ def test_a_toe_holds_the_body_still_on_its_pad_ahead_of_the_toe_point():
     # at the toe point itself, nothing under the COM can hold it still: the body moves instead
     at_toe = Problem(ref, DynamicsConfig(toe_pad=0.0)).solve(ref.contacts)
     assert at_toe.success and np.abs(at_toe.com[mid] - ref.com[mid]).max() > 0.01
+
+
+def test_a_foot_holds_the_body_still_with_its_sole_beside_the_heel_toe_line():
+    """The COM 2 cm beside the left foot's heel-toe line, midway along it: the load's centre of pressure moves
+    across the sole, under the COM, and the body stays; on the line alone (no sole) it cannot."""
+    ref = _on_the_left_foot(np.array([-0.1, 0.02]), [0, 1])
+    mid = slice(50, 150)
+    np.testing.assert_allclose(ref.com[0, :2] - ref.points[0, :2, :2].mean(axis=0), [0.0, 0.02], atol=2e-3)
+    sol = Problem(ref, DynamicsConfig()).solve(ref.contacts)
+    assert sol.success
+    load = sol.forces[mid, :2, 2]
+    np.testing.assert_allclose(load.sum(axis=1), MASS * G, rtol=0.01)
+    cop = (load[..., None] * sol.force_points[mid, :2, :2]).sum(axis=1) / load.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(cop, sol.com[mid, :2], atol=3e-3)
+    np.testing.assert_allclose(sol.com[mid], ref.com[mid], atol=3e-3)
+    on_line = Problem(ref, DynamicsConfig(sole_half_width=0.0)).solve(ref.contacts)
+    assert on_line.success and np.abs(on_line.com[mid] - ref.com[mid]).max() > 0.01
 
 
 def _weight_shift(T: int = 80) -> tuple[Reference, np.ndarray]:

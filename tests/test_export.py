@@ -56,25 +56,35 @@ def _points(saved) -> np.ndarray:
     return np.stack([saved.motion[p] for p in CONTACT_POINTS], axis=1)
 
 
-def test_forces_act_at_their_points_or_on_the_toe_pads_ahead_of_them(result, saved):
-    """A heel's force acts at the heel; a toe's at the toe or up to toe_pad heel-toe lengths ahead of it along the
-    floor (the refined walk's push-offs use the pad)."""
+def test_forces_act_on_the_soles_at_their_points_or_ahead_of_the_toes(result, saved):
+    """A point's force acts at it or beside it across its foot's sole (up to sole_half_width heel-toe lengths
+    either side), a toe's also up to toe_pad heel-toe lengths ahead of it along the floor; the refined walk uses
+    both, the pad at push-off. The written points are off the optimized ones by the recovery's foot gap."""
     points, at, n = _points(saved), saved.force_points, saved.floor.normal
-    stance = saved.contacts.labels
-    heels = np.linalg.norm(at - points, axis=2)[:, 0::2][stance[:, 0::2]]
-    # off the written heel by the recovery's foot gap, as reported (in swing a point carries no force, goes its way)
-    assert heels.max() <= result.final.solver["foot_gap_max_m"] + 1e-9
+    stance, config, gap = saved.contacts.labels, DynamicsConfig(), result.final.solver["foot_gap_max_m"] + 1e-9
+    sides = []
     for heel, toe in ((0, 1), (2, 3)):
-        on = stance[:, toe]
-        ahead = (at[:, toe] - points[:, toe])[on]
-        foot = (points[:, toe] - points[:, heel])[on]
-        length = np.linalg.norm(foot, axis=1).max()  # heel and toe hang on the ankle: their distance varies
-        distance = np.linalg.norm(ahead, axis=1)
-        assert distance.max() < DynamicsConfig().toe_pad * length + 2e-3
-        assert np.all(np.einsum("ij,ij->i", ahead, foot) > -2e-3 * length)  # ahead, not behind
-        assert np.abs(ahead @ n).max() < 2e-3  # along the floor
-        loaded = saved.forces[on, toe] @ n > 0.2 * saved.mass * 9.81
-        assert distance[loaded].max() > 0.1 * length  # used at push-off
+        foot = points[:, toe] - points[:, heel]
+        length = np.linalg.norm(foot, axis=1)[stance[:, toe] | stance[:, heel]].max()  # it varies: on the ankle
+        along = foot / np.linalg.norm(foot, axis=1, keepdims=True)
+        across = np.cross(n, along)
+        for point in (heel, toe):
+            on = stance[:, point]
+            off = (at[:, point] - points[:, point])[on]
+            ahead, side = np.einsum("ij,ij->i", off, along[on]), np.einsum("ij,ij->i", off, across[on])
+            assert np.abs(side).max() <= config.sole_half_width * length + gap
+            assert np.abs(off @ n).max() < 2e-3 + gap  # along the floor
+            # along the foot by no more than the sole's offset turned a few degrees: the sole lies across the
+            # kinematic foot, off the written one by a few degrees
+            slack = gap + np.sin(np.radians(3)) * config.sole_half_width * length
+            if point == heel:
+                assert np.abs(ahead).max() <= slack
+            else:
+                assert ahead.min() > -slack and ahead.max() < config.toe_pad * length + slack
+                loaded = saved.forces[on, point] @ n > 0.2 * saved.mass * 9.81
+                assert ahead[loaded].max() > 0.1 * length  # used at push-off
+            sides.append(np.abs(side).max())
+    assert max(sides) > 0.05 * length  # and the sole's width
 
 
 def _mot_vectors(labels: list[str], data: np.ndarray, prefix: str) -> np.ndarray:

@@ -49,6 +49,16 @@ class DynamicsConfig:
         force plates' centre of pressure reaches 1.11-1.18 heel-toe lengths on three of the eight trials of
         ../shared/data). The optimization places each standing toe's force on its pad, frame by frame; 0: at
         the toe point (a skeleton whose toe point is the foot's tip, as MediaPipe's foot index, may want 0).
+    sole_half_width : how far either side of its heel-toe line a standing foot's load may act, in heel-toe lengths
+        (the sole's width). The model's two points per foot lie on that line; without it the centre of pressure
+        could not leave the line, and the COM's lateral sway, which it steers, was pulled 5-10 mm towards the
+        standing foot. The plates' centre of pressure lies within 1-2 cm of the line (5-95 % of loaded frames;
+        3-6 cm on opensim_walking2's left plate), 0.15 x 22 cm = 3.3 cm. Clean per-foot vGRF RMSE (8 trials)
+        11.7 / 9.1 -> 11.3 / 8.6 % BW (gait2354 11.6 / 11.9 -> 9.4 / 9.6), noisy (20) 17.2 / 15.7 -> 16.8 /
+        15.1 (0.3: 11.3 / 8.6, no better). A foot's spread enters the angular dynamics
+        as a moment about its axis, bounded by its load (:class:`~refine.dynamics.constraints.SoleMoment`): a
+        lateral offset of the force points instead made the torques bilinear and doubled IPOPT's iterations
+        on cmu_131_03. 0: on the line.
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).
@@ -85,6 +95,7 @@ class DynamicsConfig:
     force_sigma_bw: float = 2.0
     mu: float = 0.7
     toe_pad: float = 0.3
+    sole_half_width: float = 0.15
     max_force_bw: float = 8.0
     timing_rounds: int = 0  # off: see refine.dynamics.timing for why
     timing_demand_bw: float = 0.1

@@ -13,7 +13,7 @@ import numpy as np
 
 from .config import DynamicsConfig
 from .part import Part
-from .reference import ANGMOM_K, GRAVITY_MPS2, HIPS_K, INERTIA_INV, PAD_K, Reference
+from .reference import ANGMOM_K, AXIS_K, GRAVITY_MPS2, HIPS_K, INERTIA_INV, PAD_K, Reference
 from .variables import Frame
 
 
@@ -74,19 +74,42 @@ class EndForces(Constraint):
 
 
 class AngularDynamics(Constraint):
-    """dL/dt = sum_i (a_i - c) x F_i by the trapezoid rule, in W x 1 m, with a_i where point i's force acts
-    (:meth:`Constraint.force_point`)."""
+    """dL/dt = sum_i (a_i - c) x F_i + sum_feet m a by the trapezoid rule, in W x 1 m, with a_i where point i's
+    force acts (:meth:`Constraint.force_point`) and m a the moment of a foot's load spread across its sole
+    about its heel -> toe axis a (:class:`SoleMoment`)."""
 
     name, window, rows = "angular dynamics", 2, 3
 
     def torque_bw(self, fr: Frame, q: ca.SX) -> ca.SX:
+        axis = q[AXIS_K]
+        spread = sum((fr.sole(f) * ca.vertcat(axis[2 * f], axis[2 * f + 1], 0) for f in range(2)), ca.SX.zeros(3))
         return sum((ca.cross(self.force_point(fr, q, i) - fr.c, self.R @ fr.f(i)) for i in range(4)),
-                   ca.SX.zeros(3))
+                   self.R @ spread)
 
     def expr(self, frames, params):
         (a, b), (qa, qb) = frames, params
         return ((b.angmom - a.angmom) * self.ref.fps / self.ref.weight
                 - 0.5 * (self.torque_bw(a, qa) + self.torque_bw(b, qb)))
+
+
+class SoleMoment(Constraint):
+    """|m_foot| <= w f_n,foot with w = sole_half_width x the foot's heel-toe length: the load's centre of pressure
+    across the foot stays on its sole, within w of the heel-toe line (both rows >= 0)."""
+
+    name, window, rows = "sole moment", 1, 4
+
+    def expr(self, frames, params):
+        (fr,) = frames
+        rows = []
+        for foot in range(2):
+            w = self.config.sole_half_width * float(self.ref.heel_toe[foot])
+            normal = fr.f(2 * foot)[2] + fr.f(2 * foot + 1)[2]
+            rows += [w * normal - fr.sole(foot), w * normal + fr.sole(foot)]
+        return ca.vertcat(*rows)
+
+    def bounds(self, contacts):
+        n = len(contacts)
+        return np.zeros((self.rows, n)), np.full((self.rows, n), np.inf)
 
 
 class OrientationKinematics(Constraint):
@@ -157,5 +180,5 @@ class LegReach(Constraint):
         return np.full((self.rows, n), -np.inf), np.zeros((self.rows, n))
 
 
-CONSTRAINTS = (LinearDynamics, EndForces, AngularDynamics, OrientationKinematics, Stillness, HeelToeDistance,
-               LegReach)
+CONSTRAINTS = (LinearDynamics, EndForces, AngularDynamics, SoleMoment, OrientationKinematics, Stillness,
+               HeelToeDistance, LegReach)

@@ -99,9 +99,12 @@ class ComJerk(Cost):
         return weight * sum((b.f(i) - a.f(i) for i in range(4)), ca.SX.zeros(3)) * GRAVITY_MPS2 * self.ref.fps
 
 
+SOLE_SCALE_M = 0.05
+
+
 class ForceRegularizer(Cost):
-    """Tangential forces, the one free combination of the pyramid weights and the toes' pad positions s,
-    / force_sigma_bw.
+    """Tangential forces, the one free combination of the pyramid weights, the toes' pad positions s and the
+    feet's sole moments m (/ SOLE_SCALE_M: a body weight that far off the heel-toe line), / force_sigma_bw.
 
     |(f_t1, f_t2)| prefers the least friction among equal motions; beta_1 + beta_2 - beta_3 - beta_4
     is the direction of beta that changes no force (E has rank 3), held at 0 for a well-posed
@@ -118,7 +121,7 @@ class ForceRegularizer(Cost):
         for i in range(4):
             b = fr.beta(i)
             rows += [fr.f(i)[:2], b[0] + b[1] - b[2] - b[3]]
-        return ca.vertcat(*rows, fr.pad(0), fr.pad(1))
+        return ca.vertcat(*rows, fr.pad(0), fr.pad(1), fr.sole(0) / SOLE_SCALE_M, fr.sole(1) / SOLE_SCALE_M)
 
 
 COSTS = (ComTracking, OrientationTracking, AngularMomentumTracking, PointTracking, ForceRate, ComJerk,

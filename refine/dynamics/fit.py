@@ -18,6 +18,7 @@ from ..kinematics import KinematicFit
 from ..kinematics.skeleton import Skeleton
 from ..motion import Motion
 from .config import DynamicsConfig
+from .problem import Solution
 from .recovery import recover_body
 from .reference import Reference
 from .support import unsupported_flights
@@ -29,13 +30,14 @@ if TYPE_CHECKING:
     from ..pipeline import StageOutput
 
 log = logging.getLogger(__name__)
-LOADED_BW = 0.05  # a toe carrying more than this (body weights) counts in the report's toe-pad figures
+LOADED_BW = 0.05  # a point carrying more than this (body weights) counts in the report's toe-pad and sole figures
 
 
 @dataclass(frozen=True, eq=False)
 class DynamicFit:
     """The final motion, its COM (exactly the optimized one), the contact forces that move it (T, 4, 3)
-    N world frame and where each acts (T, 4, 3) (its contact point; a toe's on its pad, ahead of the toe),
+    N world frame and where each acts (T, 4, 3) (its contact point, across its foot's sole; a toe's also on its
+    pad, ahead of the toe),
     the final contact schedule, the floor and the solver's report."""
 
     motion: Motion
@@ -90,8 +92,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
             log.warning("dynamics: the contact-timing loop runs on one window only; skipped for this %d-window "
                         "input", sol.report["windows"])
     motion, gaps = recover_body(fit.motion, fit.skeleton, ref, sol)
-    loaded = sol.forces_bw[:, 1::2, 2] > LOADED_BW  # toes that carry a force
-    ahead = np.linalg.norm(sol.force_points - sol.points, axis=2)[:, 1::2][loaded]
+    ahead, beside = _offsets(sol, ref.frame[:, 2])
     report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
               "windows": first.get("windows", 1), "window_frames": first.get("window_frames", ref.n_frames),
               "input_precision": "precise" if precise else "estimated", "com_sigma_m": config.com_sigma_m,
@@ -103,12 +104,27 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "impacts": [{"frame": t, "speed_mps": v} for t, v in ref.landings(sol.contacts)
                           if v > config.impact_speed_mps],
               "toe_pad_mean_m": float(ahead.mean()) if ahead.size else 0.0,
-              "toe_pad_max_m": float(ahead.max()) if ahead.size else 0.0, **gaps}
+              "toe_pad_max_m": float(ahead.max()) if ahead.size else 0.0,
+              "sole_offset_mean_m": float(beside.mean()) if beside.size else 0.0,
+              "sole_offset_max_m": float(beside.max()) if beside.size else 0.0, **gaps}
     log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
              report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
     source = fit.contacts.source + (" (dynamics timing)" if moves else "")
     schedule = ContactSchedule(sol.contacts, fit.contacts.scores, source)
     return DynamicFit(motion, sol.com, sol.forces, sol.force_points, schedule, fit.floor, report)
+
+
+def _offsets(sol: Solution, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How far the loaded toes' forces act ahead of their points along the foot (the pad), and the loaded feet's
+    beside the heel-toe line (|across the sole|), m: one value per loaded toe-frame, and per loaded foot-frame."""
+    foot = sol.points[:, 1::2] - sol.points[:, 0::2]
+    along = foot / np.maximum(np.linalg.norm(foot, axis=2, keepdims=True), 1e-9)
+    across = np.cross(normal, along)
+    off = sol.force_points - sol.points
+    toe = sol.forces_bw[:, 1::2, 2] > LOADED_BW
+    heel = sol.forces_bw[:, 0::2, 2] > LOADED_BW
+    side = np.einsum("tfa,tfa->tf", np.where(heel[..., None], off[:, 0::2], off[:, 1::2]), across)
+    return np.einsum("tfa,tfa->tf", off[:, 1::2], along)[toe], np.abs(side)[heel | toe]
 
 
 def dynamics_stage(prev: StageOutput, config: RunConfig) -> StageOutput:

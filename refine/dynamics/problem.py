@@ -25,7 +25,7 @@ from .assembly import Derivatives
 from .config import DynamicsConfig
 from .constraints import CONSTRAINTS, Constraint
 from .costs import COSTS
-from .reference import PAD_K, POINTS_K, Reference
+from .reference import AXIS_K, PAD_K, POINTS_K, Reference
 from .variables import bounds, pack, unpack
 
 log = logging.getLogger(__name__)
@@ -42,7 +42,8 @@ class Solution:
     forces: np.ndarray  # (T, 4, 3) N, world
     forces_bw: np.ndarray  # (T, 4, 3) floor frame (t1, t2, n), body weights
     points: np.ndarray  # (T, 4, 3) contact points, world
-    force_points: np.ndarray  # (T, 4, 3) where each point's force acts, world: the point, a toe's along its pad
+    force_points: np.ndarray  # (T, 4, 3) where each point's force acts, world: the point across its sole, a toe's
+    # also along its pad
     contacts: np.ndarray  # (T, 4) the schedule solved for
     x: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
@@ -123,7 +124,7 @@ class Problem:
         n_on = np.maximum(contacts.sum(axis=1, keepdims=True), 1)
         pts = params[POINTS_K].T.reshape(T, 4, 3)
         return pack(ref.com, ref.angmom, np.zeros((T, 3)), contacts * need[:, None] / n_on, pts,
-                    0.5 * contacts[:, 1::2])
+                    0.5 * contacts[:, 1::2], np.zeros((T, 2)))
 
     def solve(self, contacts: np.ndarray, warm: Solution | None = None, ref: Reference | None = None,
               head: np.ndarray | None = None) -> Solution:
@@ -151,9 +152,15 @@ class Problem:
         frame = ref.frame
         forces = ref.weight * np.einsum("ab,tib->tia", frame, parts["forces_bw"])
         points = ref.floor.point + np.einsum("ab,tib->tia", frame, parts["points_floor"])
-        on_pad = np.zeros((T, 4, 3))
-        on_pad[:, 1::2, :2] = parts["pad"][..., None] * params[PAD_K].T.reshape(T, 2, 2)
-        force_points = points + np.einsum("ab,tib->tia", frame, on_pad)
+        offset = np.zeros((T, 4, 3))  # a toe's along its pad, and the foot's across its sole: m / f_n of the
+        offset[:, 1::2, :2] = parts["pad"][..., None] * params[PAD_K].T.reshape(T, 2, 2)  # foot, along n x axis
+        axis = params[AXIS_K].T.reshape(T, 2, 2)
+        normal = parts["forces_bw"][..., 2].reshape(T, 2, 2).sum(axis=2)
+        across = np.divide(parts["sole"], normal, out=np.zeros((T, 2)), where=normal > 1e-9)
+        loaded = parts["forces_bw"][..., 2:3] > 1e-9  # (an unloaded point's force acts at the point)
+        offset[..., :2] += loaded * np.repeat(across[..., None] * np.stack([-axis[..., 1], axis[..., 0]], axis=-1),
+                                              2, axis=1)
+        force_points = points + np.einsum("ab,tib->tia", frame, offset)
         terms = np.asarray(self._terms(x, q)).ravel()
         report = {"status": stats["return_status"], "iterations": int(stats["iter_count"]),
                   "objective": float(sol["f"]), "seconds": time.perf_counter() - t0,

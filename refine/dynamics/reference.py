@@ -22,11 +22,12 @@ from ..signal import com_acceleration
 from ..skeletons import CONTACT_POINTS
 from .config import DynamicsConfig
 
-N_PARAMS = 48
+N_PARAMS = 52
 COM_K, ANGMOM_K, INERTIA_INV, POINTS_K, HIPS_K = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 27), slice(27, 39)
 HELD = slice(39, 43)  # per point: force-rate weight from t to t+1 (see params)
 IMPACT = slice(43, 44)  # COM-jerk weight from t to t+1 (see params)
 PAD_K = slice(44, 48)  # per foot: its toe pad along the floor (u, v) (see params)
+AXIS_K = slice(48, 52)  # per foot: the unit heel -> toe direction along the floor (u, v) (see params)
 HIP_OF = ("l_hip", "l_hip", "r_hip", "r_hip")
 KNEE_OF = ("l_knee", "l_knee", "r_knee", "r_knee")
 ANKLE_OF = ("l_ankle", "l_ankle", "r_ankle", "r_ankle")
@@ -127,8 +128,9 @@ class Reference:
     def params(self, contacts: np.ndarray, config: DynamicsConfig) -> np.ndarray:
         """Per-frame numbers the parts read, (N_PARAMS, T): c_k (3), L_k (3), I_k^-1 (9, row-major),
         kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
-        the force-rate weight of each point from t to t+1 (4), the COM-jerk weight from t to t+1 (1) and each
-        foot's toe pad (2 x 2): ``config.toe_pad`` x (toe - heel) of the kinematic points along the floor (u, v).
+        the force-rate weight of each point from t to t+1 (4), the COM-jerk weight from t to t+1 (1), each
+        foot's toe pad (2 x 2): ``config.toe_pad`` x (toe - heel) of the kinematic points along the floor (u, v),
+        and its axis (2 x 2): the unit direction of the same.
         The force-rate weight is 1, or with ``config.smooth_touchdown`` off, 1 only while the schedule
         ``contacts`` (T, 4) keeps the point in stance; both weights are divided by :meth:`impact_scale`, the
         force-rate weight also by :meth:`end_scale`."""
@@ -140,10 +142,11 @@ class Reference:
         pts = (self.points - self.floor.point) @ self.frame
         pts[..., 2] = np.maximum(pts[..., 2], 0.0)
         hip = self.hips - self.com[:, None]
-        pad = config.toe_pad * (pts[:, 1::2, :2] - pts[:, 0::2, :2])  # the feet's heel -> toe along the floor
+        foot = pts[:, 1::2, :2] - pts[:, 0::2, :2]  # the feet's heel -> toe along the floor
+        axis = foot / np.maximum(np.linalg.norm(foot, axis=-1, keepdims=True), 1e-9)
         return np.concatenate([self.com, self.angmom, np.linalg.inv(self.inertia).reshape(T, 9),
-                               pts.reshape(T, 12), hip.reshape(T, 12), held, impact[:, None], pad.reshape(T, 4)],
-                              axis=1).T
+                               pts.reshape(T, 12), hip.reshape(T, 12), held, impact[:, None],
+                               (config.toe_pad * foot).reshape(T, 4), axis.reshape(T, 4)], axis=1).T
 
     @staticmethod
     def from_motion(motion: Motion, contacts: ContactSchedule, floor: Floor, mass: float,

@@ -1,6 +1,6 @@
 """The decision variables: one column z_t per frame, the same layout for every contact schedule.
 
-z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3), s_l, s_r]:
+z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3), s_l, s_r, m_l, m_r]:
 
 - c: COM, world, m; L: angular momentum about the COM, world, kg m^2/s;
 - theta: the body's extra rotation beyond the kinematic motion (rotation vector, rad);
@@ -9,12 +9,14 @@ z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3), s_l, s
   k = mu / sqrt 2 (inside the cone), in body weights: friction holds by bounds alone;
 - p_i: contact point i in the floor frame (u, v, height above the floor), m;
 - s_l, s_r in [0, 1]: where along its pad a standing toe's force acts, p_toe + s d (d: the toe pad of
-  :meth:`~refine.dynamics.reference.Reference.params`, ahead of the toe point along the foot).
+  :meth:`~refine.dynamics.reference.Reference.params`, ahead of the toe point along the foot);
+- m_l, m_r: the moment about each foot's heel -> toe axis that its load's spread across the sole adds, W x 1 m
+  (:class:`~refine.dynamics.constraints.SoleMoment` keeps its centre of pressure on the sole).
 
 The contact schedule enters through bounds only (:func:`bounds`): in stance a point's height is
 that of its support (0 on the floor, a raised level's height on a box) and
 0 <= beta <= max_force_bw / 4 (so f_n <= max_force_bw) and a toe's 0 <= s <= 1; in swing beta = 0,
-the height >= 0 and s = 0.
+the height >= 0, s = 0 and the foot's m = 0.
 That a standing point stays still is a constraint whose bounds the schedule sets.
 """
 
@@ -27,11 +29,12 @@ import numpy as np
 
 from .config import DynamicsConfig
 
-N_Z = 39
+N_Z = 41
 C, L, THETA = slice(0, 3), slice(3, 6), slice(6, 9)
 B = [slice(9 + 4 * i, 13 + 4 * i) for i in range(4)]
 P = [slice(25 + 3 * i, 28 + 3 * i) for i in range(4)]
 PAD = slice(37, 39)  # s of the left and right toe
+SOLE = slice(39, 41)  # m of the left and right foot
 
 
 def edges(mu: float) -> np.ndarray:
@@ -79,6 +82,10 @@ class Frame:
         """s of ``foot``'s toe (0 left, 1 right)."""
         return self.z[PAD.start + foot]
 
+    def sole(self, foot: int) -> ca.SX:
+        """m of ``foot`` (0 left, 1 right)."""
+        return self.z[SOLE.start + foot]
+
 
 def bounds(contacts: np.ndarray, config: DynamicsConfig, support: np.ndarray | None = None
            ) -> tuple[np.ndarray, np.ndarray]:
@@ -96,22 +103,26 @@ def bounds(contacts: np.ndarray, config: DynamicsConfig, support: np.ndarray | N
         hi[h] = np.where(on, support[:, i], np.inf)
     lo[PAD] = 0.0
     hi[PAD] = contacts[:, 1::2].T if config.toe_pad > 0 else 0.0
+    standing = (contacts[:, 0::2] | contacts[:, 1::2]).T if config.sole_half_width > 0 else np.zeros((2, T), bool)
+    lo[SOLE], hi[SOLE] = np.where(standing, -np.inf, 0.0), np.where(standing, np.inf, 0.0)
     return lo, hi
 
 
 def unpack(x: np.ndarray, T: int, mu: float) -> dict[str, np.ndarray]:
-    """Arrays of a solution vector: c, L, theta (T, 3); forces_bw (floor frame), points_floor (T, 4, 3); pad (T, 2)."""
+    """Arrays of a solution vector: c, L, theta (T, 3); forces_bw (floor frame), points_floor (T, 4, 3); pad,
+    sole (T, 2)."""
     z = np.asarray(x).reshape(T, N_Z)
     beta = np.stack([z[:, B[i]] for i in range(4)], axis=1)  # (T, 4, 4)
     return {"c": z[:, C], "L": z[:, L], "theta": z[:, THETA], "forces_bw": beta @ edges(mu).T,
-            "points_floor": np.stack([z[:, P[i]] for i in range(4)], axis=1), "pad": z[:, PAD]}
+            "points_floor": np.stack([z[:, P[i]] for i in range(4)], axis=1), "pad": z[:, PAD],
+            "sole": z[:, SOLE]}
 
 
 def pack(c: np.ndarray, angmom: np.ndarray, theta: np.ndarray, normal_bw: np.ndarray, points_floor: np.ndarray,
-         pad: np.ndarray) -> np.ndarray:
+         pad: np.ndarray, sole: np.ndarray) -> np.ndarray:
     """A solution vector (T * N_Z,) from trajectories, with normal forces (T, 4) spread evenly over
-    the pyramid edges (no tangential force) and the toes' s (T, 2)."""
+    the pyramid edges (no tangential force), the toes' s and the feet's m (T, 2) each."""
     T = len(c)
     beta = np.repeat(normal_bw[..., None] / 4, 4, axis=2)
-    z = np.concatenate([c, angmom, theta, beta.reshape(T, 16), points_floor.reshape(T, 12), pad], axis=1)
+    z = np.concatenate([c, angmom, theta, beta.reshape(T, 16), points_floor.reshape(T, 12), pad, sole], axis=1)
     return z.ravel()

@@ -24,7 +24,7 @@ class SavedResult:
     floor: Floor
     com: np.ndarray
     forces: np.ndarray | None
-    force_points: np.ndarray  # (T, 4, 3) where each force acts (a toe's may be ahead of the toe point)
+    force_points: np.ndarray  # (T, 4, 3) where each force acts (across the sole; a toe's may be ahead of the toe)
     mass: float
     phases: np.ndarray  # (T, 4) local motion phases of the contacts, in [0, 1)
     phase_amplitudes: np.ndarray  # (T, 4)
