@@ -55,10 +55,10 @@ class DynamicsConfig:
         standing foot. The plates' centre of pressure lies within 1-2 cm of the line (5-95 % of loaded frames;
         3-6 cm on opensim_walking2's left plate), 0.15 x 22 cm = 3.3 cm. Clean per-foot vGRF RMSE (8 trials)
         11.7 / 9.1 -> 11.3 / 8.6 % BW (gait2354 11.6 / 11.9 -> 9.4 / 9.6), noisy (20) 17.2 / 15.7 -> 16.8 /
-        15.1 (0.3: 11.3 / 8.6, no better). A foot's spread enters the angular dynamics
-        as a moment about its axis, bounded by its load (:class:`~refine.dynamics.constraints.SoleMoment`): a
-        lateral offset of the force points instead made the torques bilinear and doubled IPOPT's iterations
-        on cmu_131_03. 0: on the line.
+        15.1 (0.3: 11.3 / 8.6, no better). A foot's spread enters the angular dynamics as a moment about its
+        axis, bounded by its load (:class:`~refine.dynamics.constraints.SoleMoment`): a lateral offset of the
+        force points instead made the torques bilinear and doubled IPOPT's iterations on cmu_131_03. 0: on the
+        line.
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).

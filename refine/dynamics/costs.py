@@ -99,7 +99,7 @@ class ComJerk(Cost):
         return weight * sum((b.f(i) - a.f(i) for i in range(4)), ca.SX.zeros(3)) * GRAVITY_MPS2 * self.ref.fps
 
 
-SOLE_SCALE_M = 0.05
+SOLE_SCALE_M = 0.05  # a sole moment costs like a body weight this far off the heel-toe line
 
 
 class ForceRegularizer(Cost):

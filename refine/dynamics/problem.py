@@ -64,6 +64,22 @@ def bounded_rows(constraints: list[Constraint], contacts: np.ndarray) -> list[np
     return out
 
 
+def _force_offsets(parts: dict[str, np.ndarray], params: np.ndarray) -> np.ndarray:
+    """(T, 4, 3) floor frame: where each point's force acts, from the point. A toe's s d along its pad; every
+    loaded point of a foot m / f_n,foot across its sole, along n x its axis (the same moment m about the axis;
+    an unloaded point's force, zero, acts at the point)."""
+    T = params.shape[1]
+    offset = np.zeros((T, 4, 3))
+    offset[:, 1::2, :2] = parts["pad"][..., None] * params[PAD_K].T.reshape(T, 2, 2)
+    axis = params[AXIS_K].T.reshape(T, 2, 2)
+    normal = parts["forces_bw"][..., 2]
+    foot = normal.reshape(T, 2, 2).sum(axis=2)
+    across = np.divide(parts["sole"], foot, out=np.zeros((T, 2)), where=foot > 1e-9)[..., None] * np.stack(
+        [-axis[..., 1], axis[..., 0]], axis=-1)
+    offset[..., :2] += (normal > 1e-9)[..., None] * np.repeat(across, 2, axis=1)
+    return offset
+
+
 class Problem:
     """One trajectory optimization over a reference; :meth:`solve` takes the contact schedule.
 
@@ -152,15 +168,7 @@ class Problem:
         frame = ref.frame
         forces = ref.weight * np.einsum("ab,tib->tia", frame, parts["forces_bw"])
         points = ref.floor.point + np.einsum("ab,tib->tia", frame, parts["points_floor"])
-        offset = np.zeros((T, 4, 3))  # a toe's along its pad, and the foot's across its sole: m / f_n of the
-        offset[:, 1::2, :2] = parts["pad"][..., None] * params[PAD_K].T.reshape(T, 2, 2)  # foot, along n x axis
-        axis = params[AXIS_K].T.reshape(T, 2, 2)
-        normal = parts["forces_bw"][..., 2].reshape(T, 2, 2).sum(axis=2)
-        across = np.divide(parts["sole"], normal, out=np.zeros((T, 2)), where=normal > 1e-9)
-        loaded = parts["forces_bw"][..., 2:3] > 1e-9  # (an unloaded point's force acts at the point)
-        offset[..., :2] += loaded * np.repeat(across[..., None] * np.stack([-axis[..., 1], axis[..., 0]], axis=-1),
-                                              2, axis=1)
-        force_points = points + np.einsum("ab,tib->tia", frame, offset)
+        force_points = points + np.einsum("ab,tib->tia", frame, _force_offsets(parts, params))
         terms = np.asarray(self._terms(x, q)).ravel()
         report = {"status": stats["return_status"], "iterations": int(stats["iter_count"]),
                   "objective": float(sol["f"]), "seconds": time.perf_counter() - t0,
