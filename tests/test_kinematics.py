@@ -16,7 +16,7 @@ from refine.contacts.labels import split_heel_toe
 from refine.gaps import nan_runs
 from refine.kinematics import KinematicsConfig, fit_kinematics, solve
 from refine.kinematics.camera import Camera, Keypoints
-from refine.kinematics.fit import lifted_stance_edges
+from refine.kinematics.fit import _onto_input_path, lifted_stance_edges
 from refine.kinematics.skeleton import CHAIN, IDX, Skeleton
 from refine.kinematics.solve import (
     N_Q,
@@ -112,6 +112,19 @@ def test_a_precise_input_keeps_its_own_path():
         assert fit.report["input_precision"] == "precise"
         drift.append(np.abs(fit.motion["pelvis"] - clean["pelvis"]).max())
     assert drift[0] < 0.01 and drift[1] > 0.02
+
+
+def test_the_input_path_moves_each_pose_by_its_mean_offset_over_the_joints_the_input_has():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(5, 19, 3))
+    shift = rng.normal(size=(5, 1, 3))
+    y = x + shift + rng.normal(0, 1e-3, x.shape)
+    y[2, 4] = np.nan  # a joint the input lacks in one frame
+    y[3] = np.nan  # and a frame without any: left where it is
+    moved = _onto_input_path(np.zeros((5, 7)), x, y, np.ones((5, 19)))
+    np.testing.assert_allclose(moved[[0, 1, 2, 4], :3], shift[[0, 1, 2, 4], 0], atol=1e-3)
+    np.testing.assert_array_equal(moved[3], 0.0)
+    np.testing.assert_array_equal(moved[:, 3:], 0.0)
 
 
 def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():

@@ -104,11 +104,14 @@ def lifted_stance_edges(labels: np.ndarray, heights: np.ndarray, lift: float) ->
 
 
 def _onto_input_path(q: np.ndarray, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Parameters q whose poses x (T, J, 3) are each moved by the mean of y - x over the joints (weights w (T, J)):
-    the poses kept, the input's path taken."""
-    gap = np.where(np.isfinite(y), y - x, 0.0)
+    """Parameters q whose poses x (T, J, 3) are each moved by the mean of y - x over the joints the input has
+    (weights w (T, J)): the poses kept, the input's path taken."""
+    seen = np.isfinite(y).all(axis=-1)
+    w = np.where(seen, w, 0.0)
+    total = w.sum(axis=1, keepdims=True)
     moved = q.copy()
-    moved[:, :3] += (w[..., None] * gap).sum(axis=1) / w.sum(axis=1, keepdims=True)
+    moved[:, :3] += np.divide((w[..., None] * np.where(seen[..., None], y - x, 0.0)).sum(axis=1), total,
+                              out=np.zeros((len(q), 3)), where=total > 0)
     return moved
 
 
