@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -200,18 +201,19 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
     noise = vertical_noise(x, y, floor.normal, base_w)
-    precise = noise < config.precise_noise_m  # (a root-relative input has no path to hold)
-    if precise:  # its path is the input's; the next pass starts on it (this one let the planted feet bend it)
+    precise = noise < config.precise_noise_m
+    # a precise input's path is its own: the next pass holds it, starting on it (this one let the planted feet
+    # bend it); the floor checks: a root-relative input's heights here are the start path's guess, an input
+    # with its path has them as precise as its joints
+    if precise and not motion.root_relative:
         config = dataclasses.replace(config, absolute_weight=config.absolute_weight_precise)
-        if not motion.root_relative:
-            q = _onto_input_path(q, x, y, base_w)
-    drop_above = config.drop_contact_above_m  # a root-relative input's heights here are the start path's guess
-    if not motion.root_relative:  # an input with its path: its heights are as precise as its joints
-        drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))
-    disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
+        q = _onto_input_path(q, x, y, base_w)
+    drop_above, lift = config.drop_contact_above_m, math.inf
     if not motion.root_relative:
+        drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))
         lift = max(config.drop_contact_noise * noise, config.edge_lift_min_m)
-        disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
+    disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
+    disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
     floor = _floor_from(x, labels)
     reports = [rep1]
