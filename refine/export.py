@@ -104,7 +104,8 @@ def _header(result: SavedResult) -> dict:
             "floor": {"normal": f.normal.tolist(), "point": f.point.tolist()},
             "fps": result.motion.fps, "mass_kg": result.mass, "stage": result.name,
             "forces": "contact forces on the body at the contact points (zero in swing or without dynamics); "
-                      "force_at: where each acts (its point, or a standing toe's on the toes ahead of it)",
+                      "force_at: where each acts (its point, moved across its foot's sole; a standing toe's also onto "
+                      "the toes ahead of it)",
             "phases": "local motion phases of the contact points (Starke et al. 2020), see refine.phases"}
 
 

@@ -109,8 +109,8 @@ class ForceRegularizer(Cost):
     |(f_t1, f_t2)| prefers the least friction among equal motions; beta_1 + beta_2 - beta_3 - beta_4
     is the direction of beta that changes no force (E has rank 3), held at 0 for a well-posed
     problem; s (<= 1), weighed like that many body weights, is free where its toe carries no force and is
-    otherwise left to the angular dynamics. Normal forces are not penalized, so support is not biased below
-    body weight."""
+    otherwise left to the angular dynamics, and so is m within the bound its foot's load sets (SoleMoment).
+    Normal forces are not penalized, so support is not biased below body weight."""
 
     name = "force regularizer"
     scale = "force_sigma_bw"
