@@ -11,6 +11,7 @@ from .motion import Motion
 from .skeletons import CONTACT_POINTS
 
 LEVEL_TOLERANCE_M = 0.05  # a point this far below a level may still stand on it (noise, a sinking fit)
+PRIOR_MAX_TILT_DEG = 4.0  # the most a prior may tilt a floor across a walk (an estimate's up is off by a few)
 
 
 def tilt_from_up_deg(normal: np.ndarray) -> float:
@@ -76,12 +77,14 @@ class Floor:
 
 
 def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, huber_m: float = 0.01,
-              groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+              groups: np.ndarray | None = None, prior_up: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Huber IRLS fit of a plane to points (N, 3); returns (upward unit normal, a point on it).
 
     In the principal axes (u, v) of the points' horizontal spread the model is z = a u + b v + c;
     a slope is only fitted along an axis whose 5-95 % extent reaches ``min_extent_m``: across a
     walk (feet 0.2 m apart) the tilt would fit left/right marker height differences, not the floor.
+    When they span one axis only (a walk), the slope across it is that of the plane normal to ``prior_up``
+    (clipped to ``PRIOR_MAX_TILT_DEG``; level without one): across a walk the feet cannot show the tilt.
     With ``groups`` (N,) of labels 0..K-1, parallel planes: one slope, one offset c_k per group; the point
     returned is on group 0's plane. The offsets absorb the differences between groups, so a slope is then
     fitted only along an axis that one group alone spans by ``min_extent_m`` (a foot standing on a box is
@@ -93,26 +96,31 @@ def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, hu
     uv = xy @ axes.T
     extent = np.max([np.percentile(uv[groups == k], 95, axis=0) - np.percentile(uv[groups == k], 5, axis=0)
                      for k in range(groups.max() + 1)], axis=0)
-    cols = [uv[:, i] for i in range(2) if extent[i] >= min_extent_m]
-    A = np.column_stack([*cols, np.eye(groups.max() + 1)[groups]])
+    fitted = extent >= min_extent_m
+    slopes = np.zeros(2)
+    if prior_up is not None and fitted.sum() == 1:
+        limit = np.tan(np.radians(PRIOR_MAX_TILT_DEG))
+        slopes[~fitted] = np.clip(axes[~fitted] @ (-prior_up[:2] / prior_up[2]), -limit, limit)  # dz/d(across)
+    z = points[:, 2] - uv @ slopes
+    A = np.column_stack([*(uv[:, i] for i in np.flatnonzero(fitted)), np.eye(groups.max() + 1)[groups]])
     w = np.ones(len(points))
     for _ in range(iters):
         sw = np.sqrt(w)
-        coef, *_ = np.linalg.lstsq(A * sw[:, None], points[:, 2] * sw, rcond=None)
-        r = np.abs(points[:, 2] - A @ coef)
+        coef, *_ = np.linalg.lstsq(A * sw[:, None], z * sw, rcond=None)
+        r = np.abs(z - A @ coef)
         w = np.where(r <= huber_m, 1.0, huber_m / np.maximum(r, 1e-12))
-    slopes = np.zeros(2)
-    slopes[[i for i in range(2) if extent[i] >= min_extent_m]] = coef[: len(cols)]
+    n_fit = int(fitted.sum())
+    slopes[fitted] = coef[:n_fit]
     grad = slopes @ axes  # dz/dx, dz/dy
     normal = np.array([-grad[0], -grad[1], 1.0])
     normal /= np.linalg.norm(normal)
     centre = points.mean(axis=0)
-    centre[2] = coef[len(cols)]
+    centre[2] = coef[n_fit]
     return normal, centre
 
 
-def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10, min_share: float = 0.05
-              ) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
+def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10, min_share: float = 0.05,
+              prior_up: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, tuple[float, ...]]:
     """The floor under contact points (N, 3), and the raised levels some of them stand on: (normal, point,
     levels).
 
@@ -122,9 +130,9 @@ def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10
     ``gap_m`` apart; groups holding fewer than ``min_share`` of the points are left out (their labels will
     not fit any level and are dropped); the rest get parallel planes (one slope, one offset each). The
     lowest is the floor, the others its levels (heights along the normal). Where no split is found the
-    single plane stands.
+    single plane stands. ``prior_up``: the floor's up along directions the points do not span (:func:`fit_plane`).
     """
-    normal, point = fit_plane(points)
+    normal, point = fit_plane(points, prior_up=prior_up)
     if tilt_from_up_deg(normal) <= max_tilt_deg:
         return normal, point, ()
     order = np.argsort(points[:, 2])
@@ -136,10 +144,30 @@ def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10
         return normal, point, ()
     use = np.isin(group, kept)
     labels = np.searchsorted(kept, group[use])  # 0 = the lowest group kept
-    normal, point = fit_plane(points[use], groups=labels)
+    normal, point = fit_plane(points[use], groups=labels, prior_up=prior_up)
     heights = (points[use] - point) @ normal
     levels = tuple(float(np.median(heights[labels == k])) for k in range(1, len(kept)))
     return normal, point, levels
+
+
+def statics_up(com: np.ndarray, points: np.ndarray, labels: np.ndarray, min_single: float = 0.1) -> np.ndarray:
+    """Gravity's up as statics see it over a whole motion: the COM stands above its support on average.
+
+    u = mean(c_t over frames with a foot down) - mean over the feet of each foot's mean heel-toe midpoint while
+    down (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised: over a walk the feet
+    share the load, so the centre of pressure averages to the middle between them. On ../shared/data/forceplate
+    walks and runs u is within 0.8 degrees of +Z across the walk (0.9-1.0 on two noisy ones); along it the
+    heel-to-toe roll biases it by up to 7 degrees, so only the part across is for use. Level (+Z) unless the
+    motion steps, each foot alone down in at least ``min_single`` of the frames (walks and runs: 0.31-0.45 on
+    ../shared/data; a drop jump 0.00-0.03, where the root-relative one's u was 1.9 degrees off across)."""
+    mid = 0.5 * (points[:, 0::2] + points[:, 1::2])  # (T, 2, 3): heel-toe midpoints of the left and right foot
+    down = np.stack([labels[:, :2].any(axis=1), labels[:, 2:].any(axis=1)], axis=1)  # (T, 2)
+    alone = down & (down.sum(axis=1) == 1)[:, None]
+    if alone.mean(axis=0).min() < min_single:
+        return np.array([0.0, 0.0, 1.0])
+    support = 0.5 * (mid[down[:, 0], 0].mean(axis=0) + mid[down[:, 1], 1].mean(axis=0))
+    u = com[down.any(axis=1)].mean(axis=0) - support
+    return u / np.linalg.norm(u)
 
 
 def estimate_floor(motion: Motion, contacts: np.ndarray | None = None, max_tilt_deg: float = 10.0) -> Floor:

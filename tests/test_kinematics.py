@@ -189,6 +189,18 @@ def test_tilted_floor_is_recovered():
     assert np.degrees(np.arccos(fit.floor.normal @ true_normal)) < 0.5
 
 
+def test_an_estimates_floor_tilted_across_its_walk_is_recovered_from_statics():
+    """A walk turned 2.5 degrees about its direction, with an estimate's noise (2 cm): the feet, 0.2 m apart,
+    cannot show the tilt across the walk; the body's statics (its COM above the feet on average) can."""
+    clean, feet = synthetic_walk(60.0, seconds=5.0)
+    a = np.radians(2.5)
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    tilted = clean.with_joints(clean.joints @ R.T)
+    fit = fit_kinematics(_noisy(tilted, 0.02), _schedule(tilted, feet))
+    assert fit.report["input_precision"] == "estimated"
+    assert np.degrees(np.arccos(fit.floor.normal @ (R @ [0.0, 0.0, 1.0]))) < 0.5
+
+
 def test_root_relative_input_gets_its_path_back():
     clean, feet = synthetic_walk(60.0)
     rel = clean.with_joints(clean.joints - clean["pelvis"][:, None], root_relative=True)

@@ -7,7 +7,7 @@ import pytest
 from conftest import SAMPLES
 
 from refine.contacts import ContactSchedule
-from refine.floor import Floor, estimate_floor, fit_floor, fit_plane
+from refine.floor import PRIOR_MAX_TILT_DEG, Floor, estimate_floor, fit_floor, fit_plane, tilt_from_up_deg
 from refine.metrics import FEET_MASK, compute_metrics, load_truth
 from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
 from refine.metrics.forces import force_metrics, implied_force
@@ -139,6 +139,49 @@ def test_floor_fit_recovers_tilt_and_offset():
     n, p = fit_plane(np.column_stack([xy, z]))
     assert np.degrees(np.arccos(n @ n_true)) < 0.3
     assert abs((np.array([0, 0, 0.05]) - p) @ n) < 0.005
+
+
+def test_across_a_walk_the_floor_takes_its_tilt_from_the_prior():
+    """Contacts along a 4 m walk, 0.2 m wide, on a floor tilted 2 degrees across it: the feet cannot show that
+    tilt (the fit stays level across), a prior up can; a prior steeper than PRIOR_MAX_TILT_DEG is clipped."""
+    rng = np.random.default_rng(2)
+    xy = np.column_stack([rng.uniform(-2, 2, 400), rng.choice([-0.1, 0.1], 400)])
+    a = np.radians(2.0)
+    up = np.array([0.0, -np.sin(a), np.cos(a)])  # tilted about the walking direction x
+    z = 0.02 - (up[1] * xy[:, 1]) / up[2] + rng.normal(0, 0.003, 400)
+    points = np.column_stack([xy, z])
+    angle = lambda n: np.degrees(np.arccos(np.clip(n @ up, -1, 1)))  # noqa: E731
+    assert angle(fit_plane(points)[0]) > 1.9
+    assert angle(fit_plane(points, prior_up=up)[0]) < 0.2
+    assert angle(fit_floor(points, prior_up=up)[0]) < 0.2
+    steep = np.array([0.0, -np.sin(np.radians(10)), np.cos(np.radians(10))])
+    assert tilt_from_up_deg(fit_plane(points, prior_up=steep)[0]) == pytest.approx(PRIOR_MAX_TILT_DEG, abs=0.05)
+    spread = np.column_stack([rng.uniform(-2, 2, (400, 2)), np.full(400, 0.02)])  # the feet span both axes:
+    assert tilt_from_up_deg(fit_plane(spread, prior_up=up)[0]) < 0.05  # their own level floor, no prior
+
+
+def test_statics_put_gravity_across_a_walk_under_the_com():
+    """A walk turned 2.5 degrees about its direction: the COM averaged over it stands above the midpoint of the
+    feet along the turned up, so statics_up finds the tilt across the walk (along it, heel-to-toe roll biases it)."""
+    from synthetic import synthetic_walk
+
+    from refine.body import body_and_com
+    from refine.contacts.labels import split_heel_toe
+    from refine.floor import statics_up
+    from refine.skeletons import CONTACT_POINTS
+
+    clean, feet = synthetic_walk(60.0, seconds=5.0)
+    a = np.radians(2.5)
+    R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    walk = clean.with_joints(clean.joints @ R.T)
+    labels = split_heel_toe(walk, feet)
+    up = statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), labels)
+    true_up = R @ [0.0, 0.0, 1.0]
+    across = lambda n: np.degrees(np.arctan2(n[1], n[2]))  # noqa: E731
+    assert across(up) == pytest.approx(across(true_up), abs=0.1)
+    both = labels | labels[:, [2, 3, 0, 1]]  # no steps (both feet down whenever one is): no statics, level
+    assert statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), both
+                      ) @ [0, 0, 1] == 1.0
 
 
 def _tilted(points: np.ndarray, deg: float) -> tuple[np.ndarray, np.ndarray]:

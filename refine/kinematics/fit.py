@@ -13,7 +13,7 @@ import numpy as np
 
 from ..body import body_and_com
 from ..contacts.schedule import ContactSchedule
-from ..floor import Floor, fit_floor, fit_plane
+from ..floor import Floor, fit_floor, fit_plane, statics_up
 from ..gaps import nan_runs
 from ..motion import Motion
 from ..signal import lowpass
@@ -43,14 +43,15 @@ class KinematicFit:
     report: dict[str, Any]
 
 
-def _floor_from(x: np.ndarray, contacts: np.ndarray) -> Floor:
-    """The floor (and raised levels, :func:`refine.floor.fit_floor`) under the planted points of x."""
+def _floor_from(x: np.ndarray, contacts: np.ndarray, prior_up: np.ndarray | None = None) -> Floor:
+    """The floor (and raised levels, :func:`refine.floor.fit_floor`) under the planted points of x; tilted
+    towards ``prior_up`` along directions they do not span."""
     pts = x[:, FOOT][contacts]
     if len(pts) < 3:
         low = x[:, FOOT].reshape(-1, 3)
         normal, point = fit_plane(low[low[:, 2] <= np.quantile(low[:, 2], 0.1)])
         return Floor(normal, point, "huber plane on the lowest foot points of the kinematic fit")
-    normal, point, levels = fit_floor(pts)
+    normal, point, levels = fit_floor(pts, prior_up=prior_up)
     what = f" and {len(levels)} raised level(s)" if levels else ""
     return Floor(normal, point, f"huber plane on planted points of the kinematic fit{what}", levels)
 
@@ -215,7 +216,11 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
     disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
-    floor = _floor_from(x, labels)
+    # across a walk, where the feet cannot show the floor's tilt, an estimate's floor is level under the gravity
+    # its statics show (a world-frame estimate's up is off by a few degrees); a precise input keeps its own up (a
+    # capture floor is level). Any mass will do: the total does not move the COM.
+    up = None if precise else statics_up(body_and_com(x, motion.joint_names, 70.0)[1], x[:, FOOT], labels)
+    floor = _floor_from(x, labels, up)
     reports = [rep1]
     for solve in range(1, config.irls_rounds + 1):
         w = base_w * _huber_weights(x - x[:, [PELVIS]], y - y[:, [PELVIS]], config.huber_m)  # on the shape
@@ -226,13 +231,14 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         x, _ = skel.forward(q)
         far = labels & (floor.clearance(x[:, FOOT]) > config.drop_held_above_m)  # held up by the other terms
         labels, disowned = labels & ~far, disowned | far
-        floor = _floor_from(x, labels)
+        floor = _floor_from(x, labels, up)
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
               "contacts_dropped": int(disowned.sum()), "fit_noise_m": noise, "contact_drop_above_m": drop_above,
               "input_precision": "precise" if precise else "estimated",
               "bone_lengths_m": skel.lengths, "hip_width_m": skel.hip_width,
               "floor_tilt_deg": floor.tilt_deg(), "floor_levels_m": list(floor.levels),
+              "floor_statics_up": None if up is None else up.tolist(),
               **_image_report(image, motion, x, bearings), **({"image": {"off": image_off}} if image_off else {})}
     log.info("kinematic fit: %s after %d+%d iterations, %.2f s, %d contact point-frames dropped (more than %.0f mm "
              "above the floor)", report["status"], rep1["iterations"], sum(r["iterations"] for r in reports[1:]),
