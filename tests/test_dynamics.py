@@ -14,6 +14,7 @@ from refine.body import body_and_com
 from refine.contacts.schedule import ContactSchedule
 from refine.dynamics import DynamicsConfig, fit_dynamics
 from refine.dynamics.problem import Problem
+from refine.dynamics.recovery import _carry_feet
 from refine.dynamics.reference import Reference
 from refine.dynamics.support import unsupported_flights
 from refine.dynamics.timing import refine_timing
@@ -21,7 +22,7 @@ from refine.dynamics.windows import solve_windows
 from refine.errors import StageError
 from refine.floor import Floor
 from refine.kinematics import KinematicFit
-from refine.kinematics.skeleton import Skeleton
+from refine.kinematics.skeleton import IDX, Skeleton
 from refine.metrics.forces import GRAVITY_MPS2
 from refine.signal import com_acceleration
 from refine.skeletons import CANONICAL_JOINTS as CANONICAL
@@ -247,6 +248,31 @@ def test_the_written_motion_obeys_the_dynamics_with_the_written_forces(sample_re
     assert m["vgrf_left_r"] > 0.8 and m["vgrf_right_r"] > 0.8
     # accuracy is kept: W-MPJPE at most 1.05 x that of the kinematic fit
     assert m["w_mpjpe_mm"] <= 1.05 * res.metrics["kinematics"]["w_mpjpe_mm"]
+
+
+def test_a_standing_foot_is_carried_whole_onto_its_optimized_points():
+    """The recovery's target: a standing heel goes onto its optimized point, and its free toe and its ankle move
+    with it, so the foot keeps its shape (a toe left behind would pull the heel off its point in the IK; on the
+    sample walk's last frame it had, 4 mm, a skating frame). A foot with both points standing moves by their mean
+    move; a swinging foot is not moved."""
+    rng = np.random.default_rng(0)
+    target = rng.normal(size=(3, len(IDX), 3))
+    before = target.copy()
+    points = np.full((3, 4, 3), np.nan)
+    near = np.zeros((3, 4), bool)
+    points[0, 0] = before[0, IDX["l_heel"]] + [0.01, 0.0, -0.002]  # frame 0: left heel standing, toe free
+    near[0, 0] = True
+    points[1, 2:] = before[1, [IDX["r_heel"], IDX["r_toe"]]] + [[0.0, 0.004, 0.0], [0.0, 0.002, 0.0]]  # both
+    near[1, 2:] = True
+    _carry_feet(target, points, near)
+    np.testing.assert_allclose(target[0, IDX["l_heel"]], points[0, 0])
+    for joint in ("l_toe", "l_ankle"):
+        np.testing.assert_allclose(target[0, IDX[joint]] - before[0, IDX[joint]], [0.01, 0.0, -0.002])
+    np.testing.assert_allclose(target[1, [IDX["r_heel"], IDX["r_toe"]]], points[1, 2:])
+    np.testing.assert_allclose(target[1, IDX["r_ankle"]] - before[1, IDX["r_ankle"]], [0.0, 0.003, 0.0])
+    untouched = [j for j in range(len(IDX)) if j not in (IDX["l_heel"], IDX["l_toe"], IDX["l_ankle"])]
+    np.testing.assert_array_equal(target[0, untouched], before[0, untouched])
+    np.testing.assert_array_equal(target[2], before[2])  # no foot standing
 
 
 def test_windows_stitch_into_one_motion_that_obeys_the_dynamics_and_matches_the_single_nlp(sample_result):

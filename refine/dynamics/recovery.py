@@ -3,7 +3,9 @@
 1. Target pose per frame: the kinematic pose turned by the optimized extra rotation theta_t about
    its COM and carried onto the optimized COM, y_t = c*_t + R(theta_t) (x_k,t - c_k,t) (a rigid
    motion of a constant-length skeleton, so still a valid pose); standing contact points are
-   replaced by the optimized ones p*.
+   replaced by the optimized ones p*, and the rest of a standing foot (its ankle, its other point when
+   free) is carried by the mean of its standing points' moves p* - y, so that the foot's target keeps its
+   shape (a free toe beside a standing heel would otherwise pull that heel off p*).
 2. Inverse kinematics of the kinematic stage's skeleton to that target, frame by frame, with its
    floor terms (:func:`refine.kinematics.windows.solve_windows`); then again with every joint but
    the standing points carried by the remaining COM gap c*_t - COM(x_t), so that the shift of
@@ -60,6 +62,19 @@ def _landing_points(points: np.ndarray, on: np.ndarray, normal: np.ndarray) -> n
     return out
 
 
+def _carry_feet(target: np.ndarray, points: np.ndarray, near: np.ndarray) -> None:
+    """In place: the standing points of ``target`` (T, J, 3) onto ``points`` (T, 4, 3, NaN where free), and
+    each standing foot's ankle and free point moved by the mean move of its standing points."""
+    for side, cols in (("l", [0, 1]), ("r", [2, 3])):
+        idx = [FOOT[c] for c in cols]
+        held = near[:, cols]  # (T, 2)
+        move = np.where(held[..., None], points[:, cols] - target[:, idx], 0.0).sum(axis=1)
+        n = held.sum(axis=1)
+        move = np.where(n[:, None] > 0, move / np.maximum(n, 1)[:, None], 0.0)  # (T, 3)
+        target[:, IDX[f"{side}_ankle"]] += move
+        target[:, idx] = np.where(held[..., None], points[:, cols], target[:, idx] + move[:, None])
+
+
 def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Solution
                  ) -> tuple[Motion, dict[str, float | str | int]]:
     """The final motion on the optimized trajectory, and its gaps (m) and IK report."""
@@ -71,7 +86,7 @@ def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Soluti
     near = ~np.isnan(points[..., 0])
     w = np.ones(x_k.shape[:2])
     w[:, FOOT] = np.where(near, STANCE_POINT_WEIGHT, 1.0)
-    target[:, FOOT] = np.where(near[..., None], points, target[:, FOOT])
+    _carry_feet(target, points, near)
     q = skeleton.initial_params(target)
     passes = []
     for k in range(COM_PASSES):  # carry the free joints by the COM gap, the standing points stay on p*
