@@ -114,6 +114,30 @@ def test_a_precise_input_keeps_its_own_path():
     assert drift[0] < 0.01 and drift[1] > 0.02
 
 
+def test_a_stopped_solve_goes_on_exactly_from_its_point_and_damping():
+    """The first pass stops after a few iterations to measure the input's precision; an estimate's pass then goes
+    on from there with the damping it stopped at, which must give the uninterrupted solve's result exactly. A
+    precise input's pass stops there (KinematicsConfig.precision_probe_iterations)."""
+    walk, feet = synthetic_walk(60.0, seconds=2.0)
+    y = _noisy(walk, 0.02).joints
+    skel = Skeleton.from_joints(y)
+    labels = split_heel_toe(walk, feet)
+
+    def terms(iterations: int) -> Terms:
+        return Terms(y, np.ones(y.shape[:2]), False, 60.0, labels, config=KinematicsConfig(max_iterations=iterations))
+
+    q0 = skel.initial_params(y)
+    whole, rep = solve.levenberg_marquardt(skel, q0, terms(30))
+    part, stop = solve.levenberg_marquardt(skel, q0, terms(3))
+    assert stop["status"] == "max_iterations" and rep["iterations"] > 3
+    rest, more = solve.levenberg_marquardt(skel, part, terms(30), stop["mu"])
+    np.testing.assert_array_equal(rest, whole)
+    assert stop["iterations"] + more["iterations"] == rep["iterations"]
+    clean = refine.load(SAMPLES / "walk_truth.npz")
+    fit = fit_kinematics(clean, _schedule(clean, np.load(SAMPLES / "walk_truth.npz")["contact"]))
+    assert fit.report["passes"][0]["iterations"] <= KinematicsConfig().precision_probe_iterations
+
+
 def test_the_input_path_moves_each_pose_by_its_mean_offset_over_the_joints_the_input_has():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(5, 19, 3))

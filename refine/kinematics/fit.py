@@ -198,17 +198,25 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         image = None
     terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config,
                   image=_image_terms(image, start, config, 0))
-    q, rep1 = solve_windows(skel, skel.initial_params(start), terms)
+    probe = dataclasses.replace(terms, config=dataclasses.replace(config,
+                                                                   max_iterations=config.precision_probe_iterations))
+    q, rep1 = solve_windows(skel, skel.initial_params(start), probe)
     x, _ = skel.forward(q)
     floor = _floor_from(x, labels)
     noise = vertical_noise(x, y, floor.normal, base_w)
     precise = noise < config.precise_noise_m
-    # a precise input's path is its own: the next pass holds it, starting on it (this one let the planted feet
-    # bend it); the floor checks: a root-relative input's heights here are the start path's guess, an input
-    # with its path has them as precise as its joints
+    # a precise input's path is its own: the next pass holds it, starting on it (the first pass lets the planted
+    # feet bend it); an estimate's first pass goes on to convergence. The floor checks: a root-relative input's
+    # heights here are the start path's guess, an input with its path has them as precise as its joints
     if precise and not motion.root_relative:
         config = dataclasses.replace(config, absolute_weight=config.absolute_weight_precise)
         q = _onto_input_path(q, x, y, base_w)
+    elif rep1["status"] == "max_iterations":
+        q, more = solve_windows(skel, q, terms, rep1.get("mu"))  # as if never stopped (one window: exactly)
+        rep1 = {**more, "iterations": rep1["iterations"] + more["iterations"]}
+        x, _ = skel.forward(q)
+        floor = _floor_from(x, labels)
+        noise = vertical_noise(x, y, floor.normal, base_w)
     drop_above, lift = config.drop_contact_above_m, math.inf
     if not motion.root_relative:
         drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))

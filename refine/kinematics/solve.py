@@ -112,6 +112,10 @@ class KinematicsConfig:
     # the 8 clean force-plate trials per-foot vGRF RMSE 12.0 / 9.8 -> 11.7 / 9.1 % BW (running 13.5 / 11.1 ->
     # 11.0 / 8.2; at 1 cm, measured with the estimate's path weight, running kept 13.3 / 11.3)
     max_iterations: int = 30
+    precision_probe_iterations: int = 6  # the first pass stops here to measure the input's precision (its
+    # vertical residual then is within 0.3 mm of the converged pass's on the clean mocap of ../shared/data, 2-3 mm
+    # against 21-32 mm on the noisy trials): a precise input's pass goes on from its own path, an estimate's
+    # first pass goes on to convergence
     irls_rounds: int = 2
     tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     max_turn_rad: float = 0.5  # the most one step may turn a bone (per frame; see the module docstring)
@@ -422,10 +426,10 @@ def _count(r: list[np.ndarray], wt: _Weights) -> int:
     return int(n + r[-1].size)
 
 
-def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[np.ndarray, dict]:
+def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float = 1e-3) -> tuple[np.ndarray, dict]:
     """Minimise 0.5 |r(q)|^2 from q0 over all frames at once (memory: three (T, 37, ~100) buffers; long
     inputs go through :func:`refine.kinematics.windows.solve_windows`); returns q and a report (iterations, cost,
-    status)."""
+    status, and the damping mu it ended with: a run stopped at max_iterations goes on exactly from q and mu)."""
     lever = skel.lever()
     wt = _Weights.of(terms)
     frames = frames_reached(wt)  # without smooth and planted terms J'J is block diagonal: one frame wide
@@ -434,7 +438,7 @@ def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[n
     work = np.empty_like(band)
     q = q0.copy()
     x, r, cost = _evaluate(lever, q, terms, wt)
-    mu = 1e-3
+    mu = mu0
     status = "max_iterations"
     it = 0
     for it in range(1, terms.config.max_iterations + 1):
@@ -460,4 +464,4 @@ def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[n
             status = "converged"
             break
     return q, {"iterations": it, "cost": float(cost), "status": status, "variables": int(q.size),
-               "residuals": _count(r, wt)}
+               "residuals": _count(r, wt), "mu": mu}

@@ -19,13 +19,14 @@ from .solve import Terms, levenberg_marquardt
 log = logging.getLogger(__name__)
 
 
-def solve_windows(skel: Skeleton, q0: np.ndarray, terms: Terms) -> tuple[np.ndarray, dict]:
+def solve_windows(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float | None = None) -> tuple[np.ndarray, dict]:
     """:func:`levenberg_marquardt` over the whole sequence, in windows of ``terms.config.window_s`` when longer;
     the report sums iterations, cost and sizes over the windows and keeps the first status that is not
-    "converged"."""
+    "converged". ``mu0``: the damping to start from (a single window's report gives it back as "mu"; windows
+    start from the default)."""
     W, starts = layout(len(q0), terms.fps, terms.config.window_s, terms.config.overlap_s)
     if len(starts) == 1:
-        return levenberg_marquardt(skel, q0, terms)
+        return levenberg_marquardt(skel, q0, terms, *(() if mu0 is None else (mu0,)))
     q = q0.copy()
     reports = []
     for k, s in enumerate(starts):
