@@ -40,7 +40,7 @@ def repair_gaps(joints: np.ndarray, names: list[str], fps: float, max_gap_s: flo
                     f"or fill the gap (or raise max_gap_s in the config)")
             report.append({"joint": name, "start": start, "end": end})
         good = ~bad
-        for k in range(3):
+        for k in range(joints.shape[2]):  # 3-D joints, or 2-D image keypoints
             out[bad, j, k] = np.interp(t[bad], t[good], joints[good, j, k])
         repaired[bad, j] = True
     return out, repaired, report

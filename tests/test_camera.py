@@ -90,6 +90,21 @@ def test_normalised_keypoints_are_scaled_even_when_some_lie_far_outside_the_imag
     np.testing.assert_allclose(m.extras["image_joints"][10:], raw.extras["image_keypoints"][10:])
 
 
+def test_frames_the_pose_estimator_lost_are_filled_in_the_image_keypoints_too():
+    """A few frames without a detection (NaN in the joints and the keypoints, as mediapipe33/mu02 has) are
+    interpolated in both: a hole in the keypoints would switch the clip's image cues off altogether."""
+    from refine.contacts.features import has_image
+
+    raw = _raw_with_keypoints()
+    joints, uv = raw.joints.copy(), raw.extras["image_keypoints"].copy()
+    joints[20:23], uv[20:23] = np.nan, np.nan
+    m = motion_from_raw(dataclasses.replace(raw, joints=joints, extras={"image_keypoints": uv}))
+    img = m.extras["image_joints"]
+    assert np.isfinite(img).all() and has_image(m)
+    np.testing.assert_allclose(img[21], 0.5 * (uv[19] + uv[23]), atol=1e-9)  # midway through the gap 20-22
+    np.testing.assert_allclose(img[:20], raw.extras["image_keypoints"][:20])
+
+
 def test_mediapipe_landmarks_get_an_assumed_camera_unless_one_is_given_or_refused():
     path = shared_path("mediapipe33", "kv01_PKLP.npz")
     m = refine.load(path, skeleton="mediapipe33", fps=25)

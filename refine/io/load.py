@@ -174,6 +174,11 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
         log.warning("interpolated %d short gap(s): %s", len(gaps),
                     ", ".join(f"{g['joint']} {g['start']}-{g['end'] - 1}" for g in gaps[:5]))
     provenance["gaps_interpolated"] = gaps
+    if image is not None:  # the image keypoints of those frames too: a missing frame would switch off every
+        try:  # image cue of the clip (the contact features need all of it)
+            image = repair_gaps(image, list(CANONICAL_JOINTS), fps, max_gap_s)[0]
+        except InputError:
+            log.warning("image keypoints missing for longer than %.2f s: left out where missing", max_gap_s)
 
     height_file = estimate_height(joints, CANONICAL_JOINTS)
     if units is None and raw.units is not None:
