@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -12,6 +13,7 @@ from synthetic import synthetic_walk
 import refine
 from refine.contacts.decode import min_run_ok, viterbi
 from refine.contacts.features import contact_features
+from refine.contacts.labels import split_heel_toe
 from refine.contacts.model import ContactModel
 from refine.contacts.stage import ContactsConfig, detect_contacts
 from refine.contacts.train import TrainConfig, fit, noisy_batches, resample
@@ -101,7 +103,7 @@ def test_training_is_deterministic_on_a_small_set():
 
 
 @pytest.mark.xfail(strict=True, reason="issue 3 acceptance not met yet: held-out mean F1 on the real MediaPipe "
-                   "clips is 0.67 (heuristic 0.29); see models/contacts_v1.md")
+                   "clips is 0.72 (heuristic 0.29); see models/contacts_v1.md")
 def test_mean_f1_on_real_mediapipe_clips():
     shared_path("mediapipe33")
     from refine.contacts.train import evaluate_mediapipe
@@ -132,3 +134,36 @@ def test_clean_mocap_rule_agrees_with_force_plates(trial):
     assert min(scores) >= 0.9
     errors = np.array(onset_errors(feet, truth.contact.astype(bool), valid))
     assert np.mean(errors <= 1) >= 0.8  # the fixed 1 m/s limit: 62 % on the running trial
+
+
+def _filmed(motion, camera_x: float = 12.0, height: float = 1.0, focal: float = 1000.0):
+    """The motion with the image keypoints of a static pinhole camera at (camera_x, 0, height) looking along -x
+    (towards the walker, who comes closer), rows growing downwards."""
+    p = motion.joints - np.array([camera_x, 0.0, height])
+    forward, right, down = np.array([-1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, -1.0])
+    uv = focal * np.stack([p @ right, p @ down], axis=-1) / (p @ forward)[..., None] + np.array([640.0, 360.0])
+    return dataclasses.replace(motion, extras={**motion.extras, "image_joints": uv})
+
+
+def test_feet_far_above_the_image_floor_row_are_not_on_the_floor():
+    """A walk towards a static camera (depth 12 -> 7 m: the floor's row moves 0.7 leg lengths down the image,
+    which a constant row would read as the feet rising) keeps its planted feet within 0.25 leg lengths of the
+    floor row (0.15 measured: the row is the nearest foot's, the other stands up to 0.6 m further back), so the
+    floor-row rule leaves the model's labels alone; the same body lifted 1 m for its last second (hanging from a
+    bar: the pose alone looks like standing) stands 1.1 leg lengths above the row there, and the rule turns those
+    labels off."""
+    from refine.contacts.ground_line import GroundLinePrior, ground_line_heights
+
+    walk, feet = synthetic_walk(60.0, seconds=4.0)
+    filmed = _filmed(walk)
+    truth = split_heel_toe(walk, feet)
+    h = ground_line_heights(filmed)
+    assert np.abs(h[truth]).max() < 0.25
+    model = ContactModel.load()
+    assert np.array_equal(model.predict(filmed).labels, model.predict(filmed, GroundLinePrior(None)).labels)
+    lifted = walk.joints.copy()
+    lifted[-60:] = lifted[-61] + np.array([0.0, 0.0, 1.0])  # the last pose, held still 1 m up
+    hanging = _filmed(walk.with_joints(lifted))
+    assert ground_line_heights(hanging)[-50:].min() > 1.0
+    labels = model.predict(hanging).labels
+    assert not labels[-50:].any() and labels[:-70].any()

@@ -6,6 +6,7 @@ from datetime import date
 from pathlib import Path
 
 from ..io.atomic import write_text_atomic
+from .ground_line import GroundLinePrior
 from .model import ContactModel
 
 
@@ -40,7 +41,11 @@ switching costs, minimum contact and flight durations ({model.decode.min_contact
 {model.decode.min_flight_s} s) enforced in exact Viterbi decoding; one weight vector per point type
 (heel, toe) and input kind (global path / root-relative, each with or without the image keypoints of a
 static camera, as MediaPipe gives). Trained by structured max-margin (Hamming loss) subgradient descent
-(`refine/contacts/train.py`). {len(model.weights)} weight vectors, {sum(len(v["w"]) for v in model.weights.values())}
+(`refine/contacts/train.py`). With a static camera's image keypoints one fixed rule, not learned, sits on
+the scores: a foot point more than {GroundLinePrior().max_height} image leg lengths above the clip's floor row
+(`refine/contacts/ground_line.py`: the floor's image row as a line in the body's image scale, so a walk towards
+the camera keeps it) loses its contact score at {GroundLinePrior().slope:g} per leg length; the tables below
+include it. {len(model.weights)} weight vectors, {sum(len(v["w"]) for v in model.weights.values())}
 numbers in all. Inference took at most {max(r["seconds_per_second"] for r in loto["rows"]):.3f} s per second of
 motion on the held-out files (features and Viterbi in numpy).
 
@@ -91,8 +96,10 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
   off the box reads as stance; one drop-jump trial exists.
 - Parkour truth counts a foot on the 1 m vault box as contact and has frames of quiet standing labelled
   "no contact" (sv04, start); in pull-ups and muscle-ups the body hangs still from a bar, which pose alone
-  cannot tell from standing still and which no training clip shows (a feature for the feet's height above
-  the clip's image floor line changed nothing, so it was left out). Trained on level ground only; stairs and
+  cannot tell from standing still and which no training clip shows. A learned feature for the height above
+  the image floor row changed nothing (its high bins never occur in training), so the floor-row rule above
+  does that job (mu02 0.535 -> 0.842, pu02 0.670 -> 0.726). It also turns off a foot standing on a box or a
+  step (1 m up in sv01 and sv04, already missed by the model). Trained on level ground only; stairs and
   slopes are outside its data.
 """
     write_text_atomic(path, text)

@@ -22,6 +22,7 @@ from ..motion import Motion
 from ..resources import model_file
 from .decode import viterbi
 from .features import FeatureConfig, contact_features, has_image
+from .ground_line import GroundLinePrior
 from .schedule import ContactSchedule
 
 log = logging.getLogger(__name__)
@@ -73,15 +74,19 @@ class ContactModel:
                               f"(refine train-contacts) or reinstall refine")
         return np.stack([X[:, p] @ self.weights[keys[p]]["w"] for p in range(4)], axis=1)
 
-    def predict(self, motion: Motion) -> ContactSchedule:
-        u = self.scores(motion)
+    def predict(self, motion: Motion, prior: GroundLinePrior | None = None) -> ContactSchedule:
+        """Labels decoded from the learned scores plus the fixed ``prior`` (default :class:`GroundLinePrior`: feet
+        far above a static camera's floor row are not on the floor; :mod:`refine.contacts.ground_line`)."""
+        offsets = (prior or GroundLinePrior()).offsets(motion)
+        u = self.scores(motion) + offsets
         d_c, d_f = self.decode.frames(motion.fps)
         labels = np.empty(u.shape, dtype=bool)
         for p in range(4):
             wk = self.weights[motion_key(p, motion, self.weights)]
             labels[:, p] = viterbi(u[None, :, p], float(wk["p_on"]), float(wk["p_off"]), d_c, d_f)[0]
         margin = 1.0 / (1.0 + np.exp(-np.clip(u, -30, 30)))
-        return ContactSchedule(labels, margin, f"learned model v{self.version} (structured, Viterbi)")
+        ruled = " + image floor-row rule" if offsets.any() else ""
+        return ContactSchedule(labels, margin, f"learned model v{self.version} (structured, Viterbi){ruled}")
 
     # ----------------------------------------------------------------------------------------------
     def to_json(self) -> str:

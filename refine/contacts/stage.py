@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from ..floor import estimate_floor
 from ..motion import Motion
+from .ground_line import GroundLinePrior
 from .model import ContactModel
 from .rule import rule_contacts
 from .schedule import ContactSchedule
@@ -23,10 +24,14 @@ METHODS = ("model", "heuristic")
 @dataclass(frozen=True)
 class ContactsConfig:
     """method: 'model' (learned, shipped in models/) or 'heuristic' (height + smoothed speed rule);
-    model_path: a model file from ``refine train-contacts`` instead of the shipped one."""
+    model_path: a model file from ``refine train-contacts`` instead of the shipped one;
+    ground_line_max: with a static camera's image keypoints (MediaPipe), the model's labels are turned off
+    for foot points more than this many image leg lengths above the clip's floor row (a fixed rule on top of
+    the learned scores, :mod:`refine.contacts.ground_line`); None: off."""
 
     method: str = "model"
     model_path: str | None = None
+    ground_line_max: float | None = 0.7
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -45,7 +50,7 @@ def detect_contacts(motion: Motion, config: ContactsConfig | None = None) -> Con
     config = config or ContactsConfig()
     if config.method == "heuristic":
         return rule_contacts(motion, estimate_floor(motion))
-    return _model(config.model_path).predict(motion)
+    return _model(config.model_path).predict(motion, GroundLinePrior(config.ground_line_max))
 
 
 def contacts_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
