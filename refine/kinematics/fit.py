@@ -201,9 +201,13 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     probe = dataclasses.replace(terms, config=dataclasses.replace(config,
                                                                    max_iterations=config.precision_probe_iterations))
     q, rep1 = solve_windows(skel, skel.initial_params(start), probe)
-    x, _ = skel.forward(q)
-    floor = _floor_from(x, labels)
-    noise = vertical_noise(x, y, floor.normal, base_w)
+
+    def measured(q: np.ndarray) -> tuple[np.ndarray, Floor, float]:  # the pose, its floor, its vertical residual
+        x, _ = skel.forward(q)
+        floor = _floor_from(x, labels)
+        return x, floor, vertical_noise(x, y, floor.normal, base_w)
+
+    x, floor, noise = measured(q)
     precise = noise < config.precise_noise_m
     # a precise input's path is its own: the next pass holds it, starting on it (the first pass lets the planted
     # feet bend it); an estimate's first pass goes on to convergence. The floor checks: a root-relative input's
@@ -214,9 +218,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     elif rep1["status"] == "max_iterations":
         q, more = solve_windows(skel, q, terms, rep1.get("mu"))  # as if never stopped (one window: exactly)
         rep1 = {**more, "iterations": rep1["iterations"] + more["iterations"]}
-        x, _ = skel.forward(q)
-        floor = _floor_from(x, labels)
-        noise = vertical_noise(x, y, floor.normal, base_w)
+        x, floor, noise = measured(q)
     drop_above, lift = config.drop_contact_above_m, math.inf
     if not motion.root_relative:
         drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))

@@ -426,7 +426,8 @@ def _count(r: list[np.ndarray], wt: _Weights) -> int:
     return int(n + r[-1].size)
 
 
-def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float = 1e-3) -> tuple[np.ndarray, dict]:
+def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float | None = None
+                        ) -> tuple[np.ndarray, dict]:
     """Minimise 0.5 |r(q)|^2 from q0 over all frames at once (memory: three (T, 37, ~100) buffers; long
     inputs go through :func:`refine.kinematics.windows.solve_windows`); returns q and a report (iterations, cost,
     status, and the damping mu it ended with: a run stopped at max_iterations goes on exactly from q and mu)."""
@@ -438,7 +439,7 @@ def levenberg_marquardt(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float
     work = np.empty_like(band)
     q = q0.copy()
     x, r, cost = _evaluate(lever, q, terms, wt)
-    mu = mu0
+    mu = 1e-3 if mu0 is None else mu0
     status = "max_iterations"
     it = 0
     for it in range(1, terms.config.max_iterations + 1):

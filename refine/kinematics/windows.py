@@ -26,7 +26,7 @@ def solve_windows(skel: Skeleton, q0: np.ndarray, terms: Terms, mu0: float | Non
     start from the default)."""
     W, starts = layout(len(q0), terms.fps, terms.config.window_s, terms.config.overlap_s)
     if len(starts) == 1:
-        return levenberg_marquardt(skel, q0, terms, *(() if mu0 is None else (mu0,)))
+        return levenberg_marquardt(skel, q0, terms, mu0)
     q = q0.copy()
     reports = []
     for k, s in enumerate(starts):
