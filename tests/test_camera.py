@@ -12,6 +12,7 @@ from synthetic import synthetic_walk
 import refine
 from refine.body import body_and_com
 from refine.config import RunConfig
+from refine.contacts.features import has_image
 from refine.errors import InputError
 from refine.io import RawPose, motion_from_raw
 from refine.kinematics import KinematicsConfig
@@ -93,8 +94,6 @@ def test_normalised_keypoints_are_scaled_even_when_some_lie_far_outside_the_imag
 def test_frames_the_pose_estimator_lost_are_filled_in_the_image_keypoints_too():
     """A few frames without a detection (NaN in the joints and the keypoints, as mediapipe33/mu02 has) are
     interpolated in both: a hole in the keypoints would switch the clip's image cues off altogether."""
-    from refine.contacts.features import has_image
-
     raw = _raw_with_keypoints()
     joints, uv = raw.joints.copy(), raw.extras["image_keypoints"].copy()
     joints[20:23], uv[20:23] = np.nan, np.nan

@@ -13,6 +13,7 @@ from synthetic import synthetic_walk
 import refine
 from refine.contacts.decode import min_run_ok, viterbi
 from refine.contacts.features import contact_features
+from refine.contacts.ground_line import GroundLinePrior, ground_line_heights
 from refine.contacts.labels import split_heel_toe
 from refine.contacts.model import ContactModel
 from refine.contacts.stage import ContactsConfig, detect_contacts
@@ -152,8 +153,6 @@ def test_feet_far_above_the_image_floor_row_are_not_on_the_floor():
     floor-row rule leaves the model's labels alone; the same body lifted 1 m for its last second (hanging from a
     bar: the pose alone looks like standing) stands 1.1 leg lengths above the row there, and the rule turns those
     labels off."""
-    from refine.contacts.ground_line import GroundLinePrior, ground_line_heights
-
     walk, feet = synthetic_walk(60.0, seconds=4.0)
     filmed = _filmed(walk)
     truth = split_heel_toe(walk, feet)

@@ -5,15 +5,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SAMPLES
+from synthetic import synthetic_walk
 
+from refine.body import body_and_com
 from refine.contacts import ContactSchedule
-from refine.floor import PRIOR_MAX_TILT_DEG, Floor, estimate_floor, fit_floor, fit_plane, tilt_from_up_deg
+from refine.contacts.labels import split_heel_toe
+from refine.floor import (
+    PRIOR_MAX_TILT_DEG,
+    Floor,
+    estimate_floor,
+    fit_floor,
+    fit_plane,
+    statics_up,
+    tilt_from_up_deg,
+)
 from refine.metrics import FEET_MASK, compute_metrics, load_truth
 from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
 from refine.metrics.forces import force_metrics, implied_force
 from refine.metrics.plausibility import foot_metrics
 from refine.motion import Motion
-from refine.skeletons import CANONICAL_JOINTS
+from refine.skeletons import CANONICAL_JOINTS, CONTACT_POINTS
 
 FPS = 100.0
 
@@ -163,13 +174,6 @@ def test_across_a_walk_the_floor_takes_its_tilt_from_the_prior():
 def test_statics_put_gravity_across_a_walk_under_the_com():
     """A walk turned 2.5 degrees about its direction: the COM averaged over it stands above the midpoint of the
     feet along the turned up, so statics_up finds the tilt across the walk (along it, heel-to-toe roll biases it)."""
-    from synthetic import synthetic_walk
-
-    from refine.body import body_and_com
-    from refine.contacts.labels import split_heel_toe
-    from refine.floor import statics_up
-    from refine.skeletons import CONTACT_POINTS
-
     clean, feet = synthetic_walk(60.0, seconds=5.0)
     a = np.radians(2.5)
     R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
