@@ -166,3 +166,6 @@ def test_feet_far_above_the_image_floor_row_are_not_on_the_floor():
     assert ground_line_heights(hanging)[-50:].min() > 1.0
     labels = model.predict(hanging).labels
     assert not labels[-50:].any() and labels[:-70].any()
+    off = detect_contacts(hanging, ContactsConfig(ground_line_max=float("inf")))  # a config file's way to turn it off
+    np.testing.assert_array_equal(off.labels, model.predict(hanging, GroundLinePrior(None)).labels)
+    assert off.labels[-50:].any() and "floor-row" not in off.source

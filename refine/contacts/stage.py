@@ -27,7 +27,7 @@ class ContactsConfig:
     model_path: a model file from ``refine train-contacts`` instead of the shipped one;
     ground_line_max: with a static camera's image keypoints (MediaPipe), the model's labels are turned off
     for foot points more than this many image leg lengths above the clip's floor row (a fixed rule on top of
-    the learned scores, :mod:`refine.contacts.ground_line`); None: off."""
+    the learned scores, :mod:`refine.contacts.ground_line`); None (``inf`` in a config file): off."""
 
     method: str = "model"
     model_path: str | None = None
