@@ -317,14 +317,15 @@ def test_a_fast_landing_may_load_at_the_rate_its_speed_asks_for_and_a_slow_one_i
 
 
 def test_impacts_are_relaxed_for_precise_input_only():
-    """The kinematic fit's residual says how precise the input is: 2 mm (mocap) lets the landing load at
-    once, 2 cm (an estimate, whose touch-down frame is uncertain) keeps the smooth loading."""
+    """The kinematic fit says how precise the input is (its residual: 2-4 mm on mocap): precise input lets the
+    landing load at once, an estimate (whose touch-down frame is uncertain) keeps the smooth loading."""
     path, labels, _ = _hop(ts=0.4)
     motion, pose = _pose()
     m = motion.with_joints(pose[None] + path[:, None], confidence=np.ones((len(path), len(pose))))
     floor = _reference(path, labels).floor
-    for noise, impacts in ((0.002, 1), (0.02, 0)):
-        fit = KinematicFit(m, Skeleton.from_joints(m.joints), floor, ContactSchedule(labels), {"fit_noise_m": noise})
+    for precision, impacts in (("precise", 1), ("estimated", 0)):
+        fit = KinematicFit(m, Skeleton.from_joints(m.joints), floor, ContactSchedule(labels),
+                           {"input_precision": precision})
         assert len(fit_dynamics(fit, mass=MASS).report["impacts"]) == impacts
 
 

@@ -13,12 +13,11 @@ from dataclasses import dataclass
 class DynamicsConfig:
     """Scales (the residual size that costs as much as one second of a unit residual) and limits.
 
-    precise_noise_m : an input is precise (mocap) when its kinematic fit leaves a vertical residual (the
-        report's fit_noise_m) under this: 2-4 mm on the mocap of ../shared/data, 21-26 mm on its noisy copies
-        and 10-27 mm on the MediaPipe estimates. The COM scale and the impact rule below follow it.
     com_sigma_m, com_sigma_estimated_m : COM tracking of the kinematic fit, m, for precise and for estimated
-        input: about that COM's error. On estimated input 4 cm (per-foot vGRF RMSE on the 18 noisy walking and
-        running files 17.4 % BW at 2 cm -> 16.0 at 4 cm, 16.1 at 6 cm; at 1 cm the forces followed the noise);
+        input (the kinematic fit's ``input_precision``: KinematicsConfig.precise_noise_m on its residual; the
+        impact rule below follows it too): about that COM's error. On estimated input 4 cm (per-foot vGRF RMSE
+        on the 18 noisy walking and running files 17.4 % BW at 2 cm -> 16.0 at 4 cm, 16.1 at 6 cm; at 1 cm the
+        forces followed the noise);
         on precise input 2 cm (at 4 cm the clean drop jump's left foot 23.9 -> 28.2 % BW and its dynamics /
         kinematics W-MPJPE 1.05 -> 1.15; 1 cm: better running, worse walking).
     orientation_sigma_rad : the body's extra rotation beyond the kinematic motion, rad.
@@ -79,7 +78,6 @@ class DynamicsConfig:
         the frames kept).
     """
 
-    precise_noise_m: float = 0.005
     com_sigma_m: float = 0.02
     com_sigma_estimated_m: float = 0.04
     orientation_sigma_rad: float = 0.05

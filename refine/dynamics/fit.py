@@ -61,10 +61,10 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     t0 = time.perf_counter()
     fit = kinematic_fit
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
-    # an estimate's COM is tracked more loosely; impacts only on precise input (an estimate's touch-down frames are
-    # uncertain by a frame or two) that lands fast somewhere, otherwise none at all, which also keeps the COM-jerk
-    # cost's Hessian a folded constant
-    precise = fit.report.get("fit_noise_m", math.inf) < config.precise_noise_m
+    # the kinematic fit's verdict on the input's precision (one gate for both stages); an estimate's COM is tracked
+    # more loosely; impacts only on precise input (an estimate's touch-down frames are uncertain by a frame or two)
+    # that lands fast somewhere, otherwise none at all, which also keeps the COM-jerk cost's Hessian a folded constant
+    precise = fit.report.get("input_precision") == "precise"
     if not precise:
         config = dataclasses.replace(config, com_sigma_m=config.com_sigma_estimated_m)
     if not (precise and any(v > config.impact_speed_mps for _, v in ref.landings(ref.contacts))):
