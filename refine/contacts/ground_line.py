@@ -28,7 +28,7 @@ from scipy.ndimage import median_filter
 from ..motion import Motion
 from ..signal import lowpass
 from ..skeletons import CONTACT_POINTS
-from .features import has_image, leg_length
+from .features import FeatureConfig, has_image, leg_length
 
 QUANTILE = 0.9
 MIN_SCALE_SPREAD = 0.2  # 5-95 % spread of s / its median below which the floor row is one constant
@@ -76,7 +76,8 @@ def ground_line_heights(motion: Motion) -> np.ndarray:
     image leg lengths (rows grow downwards)."""
     names = motion.joint_names
     s = image_leg_lengths(motion)
-    v = lowpass(motion.extras["image_joints"][:, [names.index(n) for n in CONTACT_POINTS]], motion.fps, 8.0)[..., 1]
+    uv = motion.extras["image_joints"][:, [names.index(n) for n in CONTACT_POINTS]]
+    v = lowpass(uv, motion.fps, FeatureConfig.cutoff_hz)[..., 1]  # smoothed as the contact features are
     lowest = v.max(axis=1)
     spread = (np.percentile(s, 95) - np.percentile(s, 5)) / max(float(np.median(s)), 1e-9)
     if spread >= MIN_SCALE_SPREAD:
