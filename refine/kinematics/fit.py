@@ -210,8 +210,9 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     x, floor, noise = measured(q)
     precise = noise < config.precise_noise_m
     # a precise input's path is its own: the next pass holds it, starting on it (the first pass lets the planted
-    # feet bend it); an estimate's first pass goes on to convergence. The floor checks: a root-relative input's
-    # heights here are the start path's guess, an input with its path has them as precise as its joints
+    # feet bend it); any other input's first pass (an estimate's, a root-relative one's) goes on to convergence.
+    # The floor checks: a root-relative input's heights here are the start path's guess, an input with its path
+    # has them as precise as its joints
     if precise and not motion.root_relative:
         config = dataclasses.replace(config, absolute_weight=config.absolute_weight_precise)
         q = _onto_input_path(q, x, y, base_w)

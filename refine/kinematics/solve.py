@@ -113,9 +113,9 @@ class KinematicsConfig:
     # 11.0 / 8.2; at 1 cm, measured with the estimate's path weight, running kept 13.3 / 11.3)
     max_iterations: int = 30
     precision_probe_iterations: int = 6  # the first pass stops here to measure the input's precision (its
-    # vertical residual then is within 0.3 mm of the converged pass's on the clean mocap of ../shared/data, 2-3 mm
-    # against 21-32 mm on the noisy trials): a precise input's pass goes on from its own path, an estimate's
-    # first pass goes on to convergence
+    # vertical residual then is within 0.3 mm of the converged pass's on the clean mocap of ../shared/data, 0.2-3.4
+    # mm there against 21-32 mm on its noisy copies): a precise input with its path goes on from that path, any
+    # other input's first pass goes on to convergence
     irls_rounds: int = 2
     tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     max_turn_rad: float = 0.5  # the most one step may turn a bone (per frame; see the module docstring)
