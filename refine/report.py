@@ -47,6 +47,8 @@ METRICS: dict[str, tuple[str, str, str | None]] = {
     "bone_error_sim_max_pct": ("Worst bone length (one scale)", "% after one scale common to all bones", "low"),
     "vgrf_total_rmse_pct_bw": ("Total vertical GRF RMSE", "% body weight vs force plates", "low"),
     "vgrf_total_r": ("Total vertical GRF correlation", "Pearson r vs force plates", "high"),
+    "hgrf_total_rmse_pct_bw": ("Total horizontal GRF RMSE", "% body weight vs force plates, vector error along "
+                               "the floor", "low"),
     "vgrf_left_rmse_pct_bw": ("Left vertical GRF RMSE", "% body weight", "low"),
     "vgrf_left_r": ("Left vertical GRF correlation", "r", "high"),
     "vgrf_right_rmse_pct_bw": ("Right vertical GRF RMSE", "% body weight", "low"),

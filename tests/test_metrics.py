@@ -20,7 +20,14 @@ from refine.floor import (
     tilt_from_up_deg,
 )
 from refine.metrics import FEET_MASK, compute_metrics, load_truth
-from refine.metrics.accuracy import align, bone_errors, f1, joint_errors
+from refine.metrics.accuracy import (
+    align,
+    bone_errors,
+    f1,
+    horizontal_force_rmse,
+    joint_errors,
+    sequence_rotation,
+)
 from refine.metrics.forces import force_metrics, implied_force
 from refine.metrics.plausibility import foot_metrics
 from refine.motion import Motion
@@ -227,6 +234,27 @@ def test_float_is_measured_above_the_support_and_penetration_below_the_floor():
     boxed = foot_metrics(pts, FPS, Floor(np.array([0.0, 0.0, 1.0]), np.zeros(3), levels=(0.30,)), contact)
     assert boxed["float_pct"] == 0.0 and boxed["penetration_pct"] == 0.0
     assert foot_metrics(pts, FPS, Floor.horizontal(), contact)["float_pct"] == pytest.approx(50.0)
+
+
+def test_horizontal_force_is_compared_in_the_truths_axes():
+    """A walk turned 30 degrees about the vertical and tilted 3 degrees, whose COM implies the truth's own
+    horizontal forces, agrees with them to rounding once the rigid alignment turns its axes back (its vertical
+    load, along its own up, leaks nothing); a truth pushed 0.1 body weights forward is 10 % off."""
+    d = np.load(SAMPLES / "walk_truth.npz")
+    j, fps = d["joints"].astype(float), float(d["fps"])
+    _, com = body_and_com(j, CANONICAL_JOINTS, 70.0)
+    truth_force = implied_force(com, fps, 70.0) / (70.0 * 9.81)
+    a, b = np.radians(30.0), np.radians(3.0)
+    R = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]]) @ np.array(
+        [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    moved, up = j @ R.T + [1.0, -2.0, 0.1], R @ [0.0, 0.0, 1.0]
+    ours = implied_force(com @ R.T, fps, 70.0, up) / (70.0 * 9.81)
+    rotation = sequence_rotation(moved, j, np.ones(19, bool))
+    assert rotation == pytest.approx(R.T, abs=1e-9)
+    assert horizontal_force_rmse(ours, up, rotation, truth_force[:, :2], 1.0) == pytest.approx(0.0, abs=1e-6)
+    pushed = truth_force[:, :2] + [0.1, 0.0]
+    assert horizontal_force_rmse(ours, up, rotation, pushed, 1.0) == pytest.approx(10.0, abs=1e-6)
+    assert horizontal_force_rmse(ours, [0.0, 0.0, 1.0], np.eye(3), truth_force[:, :2], 1.0) > 5  # unturned: off
 
 
 def test_clean_walk_truth_is_plausible_against_its_measured_contacts():

@@ -79,10 +79,13 @@ def test_frame_errors_are_the_terms_of_w_mpjpe(walk):
 
 def test_report_shows_where_the_refinement_helped(walk):
     """What the figures draw for this walk: lower joint error in most frames, and a total vertical force
-    that follows the force plates, where the input's centre of mass implies forces far off them."""
+    that follows the force plates, where the input's centre of mass implies forces far off them; along the floor
+    the dynamics' forces follow the plates far closer than the kinematic fit's centre of mass implies."""
     before, after = (frame_errors(o.motion, walk.truth) for o in (walk.outputs[0], walk.final))
     assert np.mean(after < before) > 0.8
-    assert walk.metrics["dynamics"]["vgrf_total_rmse_pct_bw"] < 0.2 * walk.metrics["input"]["vgrf_total_rmse_pct_bw"]
+    m = walk.metrics
+    assert m["dynamics"]["vgrf_total_rmse_pct_bw"] < 0.2 * m["input"]["vgrf_total_rmse_pct_bw"]
+    assert m["dynamics"]["hgrf_total_rmse_pct_bw"] < 0.3 * m["kinematics"]["hgrf_total_rmse_pct_bw"]
 
 
 def test_report_without_truth_has_no_truth_figure(tmp_path):

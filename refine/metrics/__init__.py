@@ -10,7 +10,7 @@ from ..contacts import ContactSchedule
 from ..floor import Floor
 from ..motion import Motion
 from ..skeletons import CANONICAL_JOINTS, CONTACT_POINTS
-from .accuracy import bone_errors, f1, joint_errors, series_agreement
+from .accuracy import bone_errors, f1, horizontal_force_rmse, joint_errors, sequence_rotation, series_agreement
 from .forces import GRAVITY_MPS2, force_metrics, implied_force
 from .plausibility import Thresholds, foot_metrics
 from .truth import Truth, load_truth
@@ -55,10 +55,15 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
         valid = truth.grf_valid if truth.grf_valid is not None else np.isfinite(truth.grf[..., 2])
         t_total = np.where(valid.all(axis=1), np.nansum(truth.grf[..., 2], axis=1), np.nan) / t_bw
         up = floor.normal / np.linalg.norm(floor.normal)
-        implied = implied_force(com, motion.fps, mass, up) @ up / bw
-        implied[[0, -1]] = np.nan
-        for key, val in series_agreement(implied, t_total, 1.0).items():
+        net = implied_force(com, motion.fps, mass, up)
+        net[[0, -1]] = np.nan
+        for key, val in series_agreement(net @ up / bw, t_total, 1.0).items():
             out[f"vgrf_total_{key}"] = val
+        # along the floor: braking, propulsion and sway, in the truth's axes by W-MPJPE's rigid alignment
+        rotation = sequence_rotation(motion.joints, truth.joints, both)
+        if rotation is not None:
+            t_xy = np.where(valid.all(axis=1)[:, None], np.nansum(truth.grf[..., :2], axis=1), np.nan)
+            out["hgrf_total_rmse_pct_bw"] = horizontal_force_rmse(net / bw, up, rotation, t_xy / t_bw, 1.0)
         if forces is not None and np.any(forces):
             for side, sl in (("left", slice(0, 2)), ("right", slice(2, 4))):
                 k = 0 if side == "left" else 1

@@ -28,6 +28,32 @@ def align(src: np.ndarray, dst: np.ndarray, scale: bool = False) -> np.ndarray:
     return s * src @ R.T + t
 
 
+def _measured_frames(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """pred and truth (F, J', 3) over ``joints`` (mask (J,)), in the frames where the truth has all of them."""
+    p, t = pred[:, joints], truth[:, joints]
+    ok = np.isfinite(t).all(axis=(1, 2))
+    return p[ok], t[ok]
+
+
+def sequence_rotation(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray) -> np.ndarray | None:
+    """R (3, 3) of the one rigid alignment of the whole sequence (pred's axes -> the truth's) that W-MPJPE uses,
+    over ``joints`` (mask (J,)); None when the truth has no frame with all of them."""
+    p, t = _measured_frames(pred, truth, joints)
+    return similarity(p.reshape(-1, 3), t.reshape(-1, 3))[1] if len(p) else None
+
+
+def horizontal_force_rmse(force: np.ndarray, up: np.ndarray, rotation: np.ndarray, truth_xy: np.ndarray,
+                          scale: float) -> float:
+    """RMSE over the frames where both are finite, in units of ``scale`` x100 (%), of the vector error
+    |h_t - h*_t| of the force along the floor: h = R (F - (F . n) n), the component of F (T, 3) normal to our up n
+    turned into the truth's axes (its x, y), against the truth's (T, 2) (+Z up)."""
+    n = np.asarray(up) / np.linalg.norm(up)
+    ours = ((force - (force @ n)[:, None] * n) @ rotation.T)[:, :2]
+    err = np.linalg.norm(ours - truth_xy, axis=1)
+    err = err[np.isfinite(err)]
+    return float(100 * np.sqrt(np.mean(err**2)) / scale) if err.size >= 3 else float("nan")
+
+
 def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: np.ndarray,
                  floor_normal: np.ndarray | None = None) -> dict[str, float]:
     """W-MPJPE (one rigid alignment of the whole sequence), its similarity variant, PA-MPJPE
@@ -36,9 +62,7 @@ def joint_errors(pred: np.ndarray, truth: np.ndarray, joints: np.ndarray, feet: 
     fitted in pred's frame), also its angle in degrees from the truth's up (+Z) once turned by that rigid
     alignment (:func:`refine.floor.tilt_from_up_deg` of R n).
     """
-    p, t = pred[:, joints], truth[:, joints]
-    ok = np.isfinite(t).all(axis=(1, 2))
-    p, t = p[ok], t[ok]
+    p, t = _measured_frames(pred, truth, joints)
     if len(p) == 0:
         return {}
     flat_p, flat_t = p.reshape(-1, 3), t.reshape(-1, 3)
