@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from conftest import SAMPLES, shared_path
+from scipy.optimize import nnls
 from synthetic import synthetic_walk
 
 import refine
@@ -18,6 +19,7 @@ from refine.dynamics.recovery import _carry_feet
 from refine.dynamics.reference import Reference
 from refine.dynamics.support import unsupported_flights
 from refine.dynamics.timing import refine_timing
+from refine.dynamics.variables import edges
 from refine.dynamics.windows import solve_windows
 from refine.errors import StageError
 from refine.floor import Floor
@@ -49,6 +51,18 @@ def _reference(path: np.ndarray, contacts: np.ndarray, ground: float = 0.0) -> R
     feet = [m.index(n) for n in ("l_heel", "l_toe", "r_heel", "r_toe")]
     floor = Floor.horizontal(float(pose[feet, 2].min()) + ground)
     return Reference.from_motion(m, ContactSchedule(contacts), floor, MASS)
+
+
+def test_the_friction_pyramid_is_the_largest_square_inside_the_cone():
+    """Its edges lie on the cone, so no mix of them leans more than mu, and a load leaning 0.65 along the floor
+    (beyond the 0.49 of edges at mu / sqrt 2) is one of its forces; 0.75 is not."""
+    E = edges(0.7)
+    np.testing.assert_allclose(np.linalg.norm(E[:2], axis=0) / E[2], 0.7)
+    f = np.random.default_rng(0).random((2000, 4)) @ E.T
+    assert np.all(np.linalg.norm(f[:, :2], axis=1) <= 0.7 * f[:, 2] + 1e-12)
+    for lean, reachable in ((0.65, True), (0.75, False)):
+        for direction in ([1.0, 0.0], [0.0, -1.0]):
+            assert (nnls(E, [*(lean * np.array(direction)), 1.0])[1] < 1e-9) == reachable
 
 
 def test_ballistic_flight_has_zero_force_and_the_exact_parabola():

@@ -111,15 +111,15 @@ class Problem:
         # 0.273 -> 0.255 s/s clean, 0.316 -> 0.291 noisy, 0.260 -> 0.268 mocap_clean. (mu / slack, "mu-based": 479 and
         # 197 iterations; 0.3: 475 and 165; 0.01: slower on both.) Where the Hessian of the Lagrangian is not
         # convex (the angular dynamics' (p - c) x f, weighted by its multipliers), IPOPT adds delta I and raises
-        # delta 2-fold per failed factorization instead of 8-fold: a start far from the solution (a kick whose
+        # delta 1.5-fold per failed factorization instead of 8-fold: a start far from the solution (a kick whose
         # kinematic COM swings 1 g sideways over one foot, beyond friction) then keeps its steps (bandai_kick
-        # 147 -> 65 iterations, 0.42 -> 0.20 s/s); the other 45 files of ../shared/data need no such correction and
-        # solve in the same iterations to the same objectives.
+        # 124 -> 68 iterations, 0.37 -> 0.19 s/s; 2-fold: 95); the other 45 files of ../shared/data need no such
+        # correction and solve in the same iterations to the same objectives.
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
                           "mu_strategy": "monotone", "mu_init": 1e-3, "mumps_pivot_order": 0,
                           "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes",
-                          "constr_mult_init_max": 0.0, "bound_mult_init_val": 0.1, "perturb_inc_fact": 2.0},
+                          "constr_mult_init_max": 0.0, "bound_mult_init_val": 0.1, "perturb_inc_fact": 1.5},
                 **d.functions, "calc_lam_p": False, "no_nlp_grad": True, "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0

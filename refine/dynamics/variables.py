@@ -5,8 +5,9 @@ z_t = [c (3), L (3), theta (3), beta_1..beta_4 (4 x 4), p_1..p_4 (4 x 3), s_l, s
 - c: COM, world, m; L: angular momentum about the COM, world, kg m^2/s;
 - theta: the body's extra rotation beyond the kinematic motion (rotation vector, rad);
 - beta_i >= 0: weights of the four edges of point i's friction pyramid; its force in the floor
-  frame (t1, t2, n) is f_i = E beta_i, E = [[k, -k, 0, 0], [0, 0, k, -k], [1, 1, 1, 1]],
-  k = mu / sqrt 2 (inside the cone), in body weights: friction holds by bounds alone;
+  frame (t1, t2, n) is f_i = E beta_i, E = [[mu, -mu, 0, 0], [0, 0, mu, -mu], [1, 1, 1, 1]], in body
+  weights: friction holds by bounds alone. The pyramid's section is |f_t1| + |f_t2| <= mu f_n, the largest
+  square inside the cone |f_t| <= mu f_n (its corners on it);
 - p_i: contact point i in the floor frame (u, v, height above the floor), m;
 - s_l, s_r in [0, 1]: where along its pad a standing toe's force acts, p_toe + s d (d: the toe pad of
   :meth:`~refine.dynamics.reference.Reference.params`, ahead of the toe point along the foot);
@@ -38,9 +39,8 @@ SOLE = slice(39, 41)  # m of the left and right foot
 
 
 def edges(mu: float) -> np.ndarray:
-    """E (3, 4): the friction pyramid's edge directions (t1, t2, n) with slope mu / sqrt 2."""
-    k = mu / np.sqrt(2)
-    return np.array([[k, -k, 0.0, 0.0], [0.0, 0.0, k, -k], [1.0, 1.0, 1.0, 1.0]])
+    """E (3, 4): the friction pyramid's edge directions (t1, t2, n), on the cone (slope mu)."""
+    return np.array([[mu, -mu, 0.0, 0.0], [0.0, 0.0, mu, -mu], [1.0, 1.0, 1.0, 1.0]])
 
 
 @dataclass(frozen=True)
