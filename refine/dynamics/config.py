@@ -45,7 +45,8 @@ class DynamicsConfig:
     mu : friction coefficient: the pyramid's edges lie on the cone |f_t| <= mu f_n, so a force may lean up to
         mu along the floor frame's axes and mu / sqrt 2 between them (the edges at mu / sqrt 2, as before, halved
         that section's area and let the load lean only 0.35 on a diagonal; on the 32 force-plate files per-foot
-        vGRF RMSE 16.30 -> 16.28 % BW, the same IPOPT iterations within 2 but bandai_kick's 58 -> 68).
+        vGRF RMSE 16.30 -> 16.28 % BW, per file -1.2 to +2.2 (hamner_subject02_running__world's left 19.3 ->
+        21.5), the same IPOPT iterations within 2 but bandai_kick's 58 -> 68).
     toe_pad : how far ahead of the toe point a standing toe's force may act, in heel-toe lengths along the floor
         (the toes' pad: the skeletons' toe point is the toe joint, and push-off loads the toes ahead of it; the
         force plates' centre of pressure reaches 1.11-1.18 heel-toe lengths on three of the eight trials of
