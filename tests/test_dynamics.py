@@ -89,6 +89,33 @@ def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_th
     np.testing.assert_allclose(cop[:, :2], sol.com[:, :2], atol=0.01)
 
 
+def test_quiet_stance_holds_the_load_split_still_under_a_wiggling_com():
+    """Standing on both feet for 2 s with the COM wiggling 5 mm sideways at 1.5 Hz (an estimate's noise): quiet
+    stance, in which the prior keeps the total force along the floor near 0 and the load split nearly still;
+    without it the wiggle's sideways force moves load between the feet several times as much. A stance shorter
+    than 0.5 s, or one that carries twice body weight, is not quiet."""
+    T = 200
+    t = np.arange(T) / FPS
+    path = np.zeros((T, 3))
+    path[:, 1] = 0.005 * np.sin(2 * np.pi * 1.5 * t)
+    standing = np.ones((T, 4), bool)
+    ref = _reference(path, standing)
+    assert ref.quiet(standing, 0.5, 0.25).all()
+    assert not ref.quiet(standing, 2.5, 0.25).any()
+    lifted = _reference(np.stack([0 * t, 0 * t, 0.5 * G * t**2], axis=1), standing)  # 2 body weights
+    assert not lifted.quiet(standing, 0.5, 0.25).any()
+    mid = slice(20, -20)
+    share = {}
+    for key, config in (("quiet", DynamicsConfig()), ("off", DynamicsConfig(quiet_stance_s=math.inf))):
+        sol = Problem(ref, config).solve(standing)
+        assert sol.success
+        left = sol.forces[:, :2, 2].sum(axis=1) / sol.forces[..., 2].sum(axis=1)
+        share[key] = float(np.std(left[mid]))
+        if key == "quiet":
+            assert np.abs(sol.forces[mid].sum(axis=1)[:, :2]).max() < 0.01 * MASS * G
+    assert share["quiet"] < 0.25 * share["off"]
+
+
 def _on_the_left_foot(over: np.ndarray, standing: list[int], T: int = 200) -> Reference:
     """The double-support pose with the right foot lifted 15 cm and the body moved over the left foot until its
     COM is above ``over`` + the left toe point along the floor, held still on the points ``standing``

@@ -62,6 +62,16 @@ class DynamicsConfig:
         axis, bounded by its load (:class:`~refine.dynamics.constraints.SoleMoment`): a lateral offset of the
         force points instead made the torques bilinear and doubled IPOPT's iterations on cmu_131_03. 0: on the
         line.
+    quiet_stance_s, quiet_demand_bw, quiet_force_sigma_bw : quiet stance is both feet standing for at least
+        quiet_stance_s while the kinematic COM's support demand (low-passed at 2 Hz) stays within quiet_demand_bw
+        of body weight (a squat, standing; a walk's double support is shorter, a landing loads more). On
+        estimated input there the total force along the floor costs as much per quiet_force_sigma_bw body weights
+        as the COM does per com_sigma_m, and the angular momentum is tracked to 0 instead of to the joints' noisy
+        one (:class:`~refine.dynamics.costs.QuietStance`): on the three noisy squats of ../shared/data per-foot
+        vGRF RMSE 14.2-17.8 -> 5.8-10.5 % BW, dynamics / kinematics W-MPJPE 0.96-1.00 -> 0.95-0.98; either
+        alone: 11.0-13.9 (the force) and 13.9-17.8 (the momentum). The noisy walks, runs and drop jumps have no
+        such stance at the plates (the drop jumps' quiet stance is on the box). Off for precise input and with
+        quiet_stance_s = inf.
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).
@@ -98,6 +108,9 @@ class DynamicsConfig:
     mu: float = 0.7
     toe_pad: float = 0.3
     sole_half_width: float = 0.15
+    quiet_stance_s: float = 0.5
+    quiet_demand_bw: float = 0.25
+    quiet_force_sigma_bw: float = 0.05
     max_force_bw: float = 8.0
     timing_rounds: int = 0  # off: see refine.dynamics.timing for why
     timing_demand_bw: float = 0.1

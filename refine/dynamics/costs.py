@@ -9,7 +9,7 @@ import math
 import casadi as ca
 
 from .part import Part
-from .reference import ANGMOM_K, COM_K, GRAVITY_MPS2, HELD, IMPACT, POINTS_K
+from .reference import ANGMOM_TARGET_K, COM_K, GRAVITY_MPS2, HELD, IMPACT, POINTS_K, QUIET
 from .variables import Frame
 
 
@@ -17,6 +17,11 @@ class Cost(Part):
     """expr = |residual|^2 / (sigma^2 fps) per window, sigma the config field named ``scale``."""
 
     scale = ""
+
+    @staticmethod
+    def applies(config) -> bool:
+        """Whether the problem has this cost under ``config`` (every cost but one always does)."""
+        return True
 
     def residual(self, frames: list[Frame], params: list[ca.SX]) -> ca.SX:
         raise NotImplementedError
@@ -50,13 +55,14 @@ class OrientationTracking(Cost):
 
 
 class AngularMomentumTracking(Cost):
-    """|L - L_k| / angmom_sigma."""
+    """|L - L_k| / angmom_sigma; in quiet stance |L| / angmom_sigma (there L_k is the noise of the joints'
+    velocities: a squat or a stance turns the body very little)."""
 
     name = "angular momentum tracking"
     scale = "angmom_sigma"
 
     def residual(self, frames, params):
-        return frames[0].angmom - params[0][ANGMOM_K]
+        return frames[0].angmom - params[0][ANGMOM_TARGET_K]
 
 
 class PointTracking(Cost):
@@ -124,5 +130,28 @@ class ForceRegularizer(Cost):
         return ca.vertcat(*rows, fr.pad(0), fr.pad(1), fr.sole(0) / SOLE_SCALE_M, fr.sole(1) / SOLE_SCALE_M)
 
 
+class QuietStance(Cost):
+    """In quiet stance (:meth:`~refine.dynamics.reference.Reference.quiet`) |sum_i f_i along the floor| /
+    quiet_force_sigma_bw: standing on both feet, the body pushes down, hardly sideways. Without it an estimate's
+    COM wiggle of a few mm at 1-2 Hz, which the jerk and force-rate priors barely charge, needs sideways force
+    whose roll torque, from 0.8 m up over a 0.36 m stance, moves ~5x that load between the feet (a noisy
+    squat's left share swung 0.16-0.89 where the plates held 0.50 +- 0.03). Only built where the motion has
+    quiet stance (:meth:`applies`): its Hessian couples the four points' forces."""
+
+    name = "quiet stance"
+
+    @property
+    def sigma(self) -> float:
+        return 1.0  # the weight is the frame's parameter
+
+    @staticmethod
+    def applies(config) -> bool:
+        return math.isfinite(config.quiet_stance_s)
+
+    def residual(self, frames, params):
+        fr = frames[0]
+        return params[0][QUIET] * (fr.f(0) + fr.f(1) + fr.f(2) + fr.f(3))[:2]
+
+
 COSTS = (ComTracking, OrientationTracking, AngularMomentumTracking, PointTracking, ForceRate, ComJerk,
-         ForceRegularizer)
+         ForceRegularizer, QuietStance)

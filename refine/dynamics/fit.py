@@ -63,12 +63,16 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     ref = Reference.from_motion(fit.motion, fit.contacts, fit.floor, mass, sex)
     # the kinematic fit's verdict on the input's precision (one gate for both stages); an estimate's COM is tracked
     # more loosely; impacts only on precise input (an estimate's touch-down frames are uncertain by a frame or two)
-    # that lands fast somewhere, otherwise none at all, which also keeps the COM-jerk cost's Hessian a folded constant
+    # that lands fast somewhere, otherwise none at all, which also keeps the COM-jerk cost's Hessian a folded constant;
+    # the quiet-stance prior only on an estimate that stands quietly somewhere (precise input tracks its own COM)
     precise = fit.report.get("input_precision") == "precise"
     if not precise:
         config = dataclasses.replace(config, com_sigma_m=config.com_sigma_estimated_m)
     if not (precise and any(v > config.impact_speed_mps for _, v in ref.landings(ref.contacts))):
         config = dataclasses.replace(config, impact_speed_mps=math.inf)
+    quiet = 0 if precise else int(ref.quiet(ref.contacts, config.quiet_stance_s, config.quiet_demand_bw).sum())
+    if not quiet:  # no quiet stance: no such cost in the problem
+        config = dataclasses.replace(config, quiet_stance_s=math.inf)
     held = unsupported_flights(ref, config.flight_min_s, config.flight_tolerance_m)
     if held:
         spans = ", ".join(f"{f.start / ref.fps:.2f}-{f.stop / ref.fps:.2f} s ({100 * f.rms_m:.0f} cm off)"
@@ -102,7 +106,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "seconds": time.perf_counter() - t0, "theta_max_deg": float(np.degrees(np.abs(sol.theta).max())),
               "com_shift_mean_m": float(np.linalg.norm(sol.com - ref.com, axis=1).mean()),
               "impacts": [{"frame": t, "speed_mps": v} for t, v in ref.landings(sol.contacts)
-                          if v > config.impact_speed_mps],
+                          if v > config.impact_speed_mps], "quiet_stance_frames": quiet,
               "toe_pad_mean_m": float(ahead.mean()) if ahead.size else 0.0,
               "toe_pad_max_m": float(ahead.max()) if ahead.size else 0.0,
               "sole_offset_mean_m": float(beside.mean()) if beside.size else 0.0,

@@ -94,7 +94,7 @@ class Problem:
         T = ref.n_frames
         self.ref, self.config, self.T = ref, config, T
         self.constraints = [make(ref, config) for make in CONSTRAINTS]
-        self.costs = [make(ref, config) for make in COSTS]
+        self.costs = [make(ref, config) for make in COSTS if make.applies(config)]
         self.schedule = None if schedule is None else np.asarray(schedule, bool).copy()
         self.rows = None if schedule is None else bounded_rows(self.constraints, self.schedule)
         d = Derivatives(self.constraints, self.costs, T, self.rows)

@@ -18,16 +18,18 @@ from ..floor import Floor
 from ..gaps import nan_runs
 from ..metrics.forces import GRAVITY_MPS2
 from ..motion import Motion
-from ..signal import com_acceleration
+from ..signal import com_acceleration, lowpass
 from ..skeletons import CONTACT_POINTS
 from .config import DynamicsConfig
 
-N_PARAMS = 52
+N_PARAMS = 56
 COM_K, ANGMOM_K, INERTIA_INV, POINTS_K, HIPS_K = slice(0, 3), slice(3, 6), slice(6, 15), slice(15, 27), slice(27, 39)
 HELD = slice(39, 43)  # per point: force-rate weight from t to t+1 (see params)
 IMPACT = slice(43, 44)  # COM-jerk weight from t to t+1 (see params)
 PAD_K = slice(44, 48)  # per foot: its toe pad along the floor (u, v) (see params)
 AXIS_K = slice(48, 52)  # per foot: the unit heel -> toe direction along the floor (u, v) (see params)
+ANGMOM_TARGET_K = slice(52, 55)  # the angular momentum tracked: L_k, 0 in quiet stance (see params)
+QUIET = slice(55, 56)  # 1 / quiet_force_sigma_bw in quiet stance, else 0 (see params)
 HIP_OF = ("l_hip", "l_hip", "r_hip", "r_hip")
 KNEE_OF = ("l_knee", "l_knee", "r_knee", "r_knee")
 ANKLE_OF = ("l_ankle", "l_ankle", "r_ankle", "r_ankle")
@@ -114,6 +116,17 @@ class Reference:
                 scale[t - 1: t + n] = np.maximum(scale[t - 1: t + n], speed / speed_mps)
         return scale
 
+    def quiet(self, contacts: np.ndarray, seconds: float, demand_bw: float) -> np.ndarray:
+        """(T,) frames of quiet stance: both feet standing and the kinematic COM's support demand
+        (:meth:`support_demand_bw`, low-passed at 2 Hz) within ``demand_bw`` of body weight, for at least
+        ``seconds`` on end (a squat, standing; a walk's double support is shorter, a landing loads more)."""
+        both = (contacts[:, 0] | contacts[:, 1]) & (contacts[:, 2] | contacts[:, 3])
+        steady = np.abs(lowpass(self.support_demand_bw(), self.fps, 2.0) - 1.0) < demand_bw
+        out = np.zeros(self.n_frames, bool)
+        for s, e in nan_runs(both & steady):
+            out[s:e] = e - s >= seconds * self.fps
+        return out
+
     def end_scale(self, seconds: float, factor: float) -> np.ndarray:
         """(T,) factor on the force-rate scale of each step t -> t+1: ``factor`` over the first and last
         ``seconds`` of the motion (a window's seam is no end), 1 elsewhere."""
@@ -130,7 +143,9 @@ class Reference:
         kinematic contact points in floor coordinates (4 x 3, height clipped at 0), hip - c_k (4 x 3),
         the force-rate weight of each point from t to t+1 (4), the COM-jerk weight from t to t+1 (1), each
         foot's toe pad (2 x 2): ``config.toe_pad`` x (toe - heel) of the kinematic points along the floor (u, v),
-        and its axis (2 x 2): the unit direction of the same.
+        and its axis (2 x 2): the unit direction of the same; the angular momentum to track (3): L_k, 0 in quiet
+        stance (:meth:`quiet`), and the quiet-stance weight (1): 1 / ``config.quiet_force_sigma_bw`` there, 0
+        elsewhere.
         The force-rate weight is 1, or with ``config.smooth_touchdown`` off, 1 only while the schedule
         ``contacts`` (T, 4) keeps the point in stance; both weights are divided by :meth:`impact_scale`, the
         force-rate weight also by :meth:`end_scale`."""
@@ -144,9 +159,11 @@ class Reference:
         hip = self.hips - self.com[:, None]
         foot = pts[:, 1::2, :2] - pts[:, 0::2, :2]  # the feet's heel -> toe along the floor
         axis = foot / np.maximum(np.linalg.norm(foot, axis=-1, keepdims=True), 1e-9)
+        quiet = self.quiet(contacts, config.quiet_stance_s, config.quiet_demand_bw)[:, None]
         return np.concatenate([self.com, self.angmom, np.linalg.inv(self.inertia).reshape(T, 9),
                                pts.reshape(T, 12), hip.reshape(T, 12), held, impact[:, None],
-                               (config.toe_pad * foot).reshape(T, 4), axis.reshape(T, 4)], axis=1).T
+                               (config.toe_pad * foot).reshape(T, 4), axis.reshape(T, 4),
+                               np.where(quiet, 0.0, self.angmom), quiet / config.quiet_force_sigma_bw], axis=1).T
 
     @staticmethod
     def from_motion(motion: Motion, contacts: ContactSchedule, floor: Floor, mass: float,
