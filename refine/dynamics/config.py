@@ -68,10 +68,11 @@ class DynamicsConfig:
         estimated input there the total force along the floor costs as much per quiet_force_sigma_bw body weights
         as the COM does per com_sigma_m, and the angular momentum is tracked to 0 instead of to the joints' noisy
         one (:class:`~refine.dynamics.costs.QuietStance`): on the three noisy squats of ../shared/data per-foot
-        vGRF RMSE 14.2-17.8 -> 5.8-10.5 % BW, dynamics / kinematics W-MPJPE 0.96-1.00 -> 0.95-0.98; either
-        alone: 11.0-13.9 (the force) and 13.9-17.8 (the momentum). The noisy walks, runs and drop jumps have no
-        such stance at the plates (the drop jumps' quiet stance is on the box). Off for precise input and with
-        quiet_stance_s = inf.
+        vGRF RMSE 14.2-17.8 -> 6.5-10.3 % BW. At 0.05 BW 5.8-10.5, but the root-relative drop jump's box stance,
+        whose recovered path wanders 3 cm, then skated (5.5 % of its contact foot-frames, foot gap 34 mm); at
+        0.05 either part alone gave 11.0-13.9 (the force) and 13.9-17.8 (the momentum). The noisy walks, runs and
+        drop jumps have no such stance at the plates (the drop jumps' quiet stance is on the box). Off for
+        precise input and with quiet_stance_s = inf.
     max_force_bw : upper bound of each point's normal force, body weights.
     timing_rounds : contact-timing refinement rounds (0 = off, the default: on estimated motion the COM's
         second difference is too noisy for its demand test; see :mod:`refine.dynamics.timing`).
@@ -110,7 +111,7 @@ class DynamicsConfig:
     sole_half_width: float = 0.15
     quiet_stance_s: float = 0.5
     quiet_demand_bw: float = 0.25
-    quiet_force_sigma_bw: float = 0.05
+    quiet_force_sigma_bw: float = 0.1
     max_force_bw: float = 8.0
     timing_rounds: int = 0  # off: see refine.dynamics.timing for why
     timing_demand_bw: float = 0.1
