@@ -8,6 +8,7 @@ import math
 
 import casadi as ca
 
+from .config import DynamicsConfig
 from .part import Part
 from .reference import ANGMOM_TARGET_K, COM_K, GRAVITY_MPS2, HELD, IMPACT, POINTS_K, QUIET
 from .variables import Frame
@@ -19,7 +20,7 @@ class Cost(Part):
     scale = ""
 
     @staticmethod
-    def applies(config) -> bool:
+    def applies(config: DynamicsConfig) -> bool:
         """Whether the problem has this cost under ``config`` (every cost but one always does)."""
         return True
 
@@ -145,7 +146,7 @@ class QuietStance(Cost):
         return 1.0  # the weight is the frame's parameter
 
     @staticmethod
-    def applies(config) -> bool:
+    def applies(config: DynamicsConfig) -> bool:
         return math.isfinite(config.quiet_stance_s)
 
     def residual(self, frames, params):
