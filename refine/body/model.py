@@ -277,8 +277,8 @@ class BodyModel:
         xml = build_mjcf(bone_lengths, mass, sex)
         body = cls(mujoco.MjModel.from_xml_string(xml), xml, float(mass), dict(bone_lengths),
                    deleva.check_sex(sex))
-        log.info("body model: %s, %.1f kg, %d bodies, nq=%d", body.sex, body.mass, body.mj_model.nbody - 1,
-                 body.nq)
+        log.debug("body model: %s, %.1f kg, %d bodies, nq=%d", body.sex, body.mass, body.mj_model.nbody - 1,
+                  body.nq)
         return body
 
     # ----------------------------------------------------------------------------------------------
