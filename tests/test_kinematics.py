@@ -203,6 +203,28 @@ def test_only_the_ends_of_a_stance_that_rise_are_trimmed():
     assert not lifted_stance_edges(labels, heights, 0.015).any()
 
 
+def test_steps_into_and_out_of_a_flight_are_free_when_asked():
+    """A stance edge step weighs landing_weight while another point stands through it, flight_landing when none
+    does (the take-off into a flight and the landing from it), and landing_weight everywhere without it."""
+    T = 12
+    contacts = np.zeros((T, 4), bool)
+    contacts[0:5, 0] = True  # left heel; the right heel stands through its lift-off at step 4 -> 5
+    contacts[3:8, 2] = True  # right heel, then a flight over frames 8-9
+    contacts[10:, 1] = True  # left toe lands from the flight at step 9 -> 10
+    y, w = np.zeros((T, len(IDX), 3)), np.ones((T, len(IDX)))
+    config = KinematicsConfig()
+    full = 60.0 / config.planted_speed_mps
+
+    def planted(flight_landing):
+        return _Weights.of(Terms(y, w, True, 60.0, contacts, config=config, flight_landing=flight_landing)).planted
+
+    free, held = planted(0.0), planted(None)
+    assert free[4, 0] == held[4, 0] == pytest.approx(config.landing_weight * full)  # the other foot stands
+    assert free[7, 2] == free[9, 1] == 0.0  # into and out of the flight
+    assert held[7, 2] == held[9, 1] == pytest.approx(config.landing_weight * full)
+    np.testing.assert_array_equal(free[contacts[1:] & contacts[:-1]], full)  # within a stance: as before
+
+
 def test_tilted_floor_is_recovered():
     clean, feet = synthetic_walk(60.0, seconds=5.0)
     tilt = np.radians(3.0)

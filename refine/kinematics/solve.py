@@ -9,7 +9,9 @@ a scale in its own units (:class:`KinematicsConfig`):
     height    height_weight c_tj n . (x_tj - y_tj) / sigma_data   (likewise; n the floor's normal, +Z before it)
     smooth    (x_t+1,j - 2 x_tj + x_t-1,j) fps^2 / a_sigma,   a_sigma = sigma_data (2 pi f_c)^2
     planted   horizontal (x_t+1,p - x_tp) fps / v_sigma       for a point in contact at t and t+1
-              (x landing_weight when in contact at only one of them: feet land and leave slowly)
+              (x landing_weight when in contact at only one of them: feet land and leave slowly;
+              x flight_landing_weight where no other point stands through the step, when asked: the
+              first pass of a root-relative input, refine.kinematics.fit)
     on floor  (n . (x_tp - p0) - s_tp) / floor_sigma          for a point in contact, s_tp its support's height
                                                               (0, or a raised level of the floor: a box top)
     above     min(0, n . (x_tp - p0)) / pen_sigma             for every foot point
@@ -99,6 +101,8 @@ class KinematicsConfig:
     smooth_cutoff_hz: float = 6.0
     planted_speed_mps: float = 0.02
     landing_weight: float = 0.3  # planted weight of the steps into and out of contact
+    flight_landing_weight: float = 0.0  # the same, in the first pass of a root-relative input, for the steps into
+    # and out of a flight (no other point standing through the step; refine.kinematics.fit.fit_kinematics)
     floor_sigma_m: float = 0.005
     penetration_sigma_m: float = 0.002
     drop_contact_above_m: float = 0.10  # labels this far above the floor of the first pass are dropped,
@@ -138,6 +142,7 @@ class Terms:
     held: int = 0  # the first frames stay at q0 (the seam of a windowed fit)
     support: np.ndarray | None = None  # (T, 4) height above the floor of each point's support (None: all 0)
     image: Keypoints | None = None  # image keypoints and their camera: the image term
+    flight_landing: float | None = None  # planted weight of the steps into and out of a flight (None: landing_weight)
 
     def window(self, a: int, b: int, held: int = 0) -> Terms:
         """The terms of frames [a, b), the first ``held`` of them held."""
@@ -169,7 +174,11 @@ class _Weights:
         height = (c.height_weight if not terms.root_relative else 0.0) * shape
         step = terms.contacts[1:] | terms.contacts[:-1]  # into and out of contact too: the foot lands still
         both = terms.contacts[1:] & terms.contacts[:-1]
-        planted = terms.fps / c.planted_speed_mps * np.where(both, 1.0, c.landing_weight) * step
+        landing = np.full(both.shape, c.landing_weight)
+        if terms.flight_landing is not None:
+            others = both.sum(axis=1, keepdims=True) - both  # the other points standing through each step
+            landing[others == 0] = terms.flight_landing
+        planted = terms.fps / c.planted_speed_mps * np.where(both, 1.0, landing) * step
         stay = np.zeros(terms.contacts.shape)
         stay[1:] += planted**2
         stay[:-1] += planted**2
