@@ -5,15 +5,18 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import SAMPLES
 
-from refine.bench import discover, run_scaling, select, there_and_back
+from refine.bench import discover, run_scaling, runner, select, there_and_back
 from refine.bench.aggregate import summarize
 from refine.bench.environment import machine
+from refine.bench.suite import Case
 from refine.cli import main
+from refine.config import RunConfig
 from refine.errors import InputError
 from refine.io import load
 from refine.report import METRICS
@@ -101,6 +104,22 @@ def test_bench_writes_every_figure_per_stage_with_the_command_and_machine_on_top
     timing = group["seconds_per_second"]
     assert all(timing[s]["pooled"] > 0 for s in ("contacts", "kinematics", "dynamics", "total"))
     assert "## Contact baseline" in md and "| forceplate_noisy |" in md and "Rempe" in md and "## Appendix" in md
+
+
+def test_each_stage_is_timed_by_its_fastest_run(monkeypatch):
+    times = iter([(0.5, 2.0), (0.25, 3.0), (0.1, 0.1)])  # two pipeline runs, then the baseline
+
+    def fake_run(motion, config, truth):
+        a, b = next(times)
+        reports = [SimpleNamespace(name=n, status="ok", seconds=t, message="") for n, t in (("input", a),
+                                                                                           ("kinematics", b))]
+        return SimpleNamespace(reports=reports, metrics={"kinematics": {"w_mpjpe_mm": 1.0}}, mass=70.0,
+                               mass_source="given", failed=None)
+
+    monkeypatch.setattr(runner, "run", fake_run)
+    record = runner.run_case(Case("forceplate_noisy", SAMPLES / "walk_noisy_world.npz", None), RunConfig(), runs=2)
+    assert [record["stages"][n]["seconds"] for n in ("input", "kinematics")] == [0.25, 2.0]
+    assert record["stages"]["kinematics"]["s_per_s"] == pytest.approx(2.0 / record["duration_s"])
 
 
 def test_a_crashing_stage_makes_the_bench_exit_nonzero(tmp_path):

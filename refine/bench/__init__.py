@@ -14,7 +14,7 @@ from typing import Any
 from ..config import RunConfig
 from .aggregate import summarize_groups
 from .environment import environment
-from .runner import failures, run_cases
+from .runner import RUNS, failures, run_cases
 from .scaling import DEFAULT_LENGTHS_S, TRIAL, run_scaling, there_and_back
 from .suite import Case, discover, select
 from .tables import REMPE, write
@@ -33,7 +33,8 @@ def benchmark(data: Path, config: RunConfig, command: str, *, quick: bool = Fals
     with a warning when the tree lacks it) and runs with the config file at ``config_path``.
     """
     groups = select(discover(data), only, quick)
-    records = run_cases(groups, config)
+    runs = 1 if quick else RUNS  # the quick subset times nothing
+    records = run_cases(groups, config, runs)
     trial = Path(data) / TRIAL
     scaling: list[dict[str, Any]] = []
     if scaling_lengths and trial.is_file():
@@ -42,7 +43,7 @@ def benchmark(data: Path, config: RunConfig, command: str, *, quick: bool = Fals
         log.warning("no %s in %s: scaling series skipped", TRIAL, data)
     failed = failures(records) + [f"scaling {r['seconds']:g} s: {r.get('message') or 'a stage failed'}"
                                   for r in scaling if r["status"] != "ok"]
-    return {"command": command, "data": str(data), "quick": quick, "environment": environment(),
+    return {"command": command, "data": str(data), "quick": quick, "runs": runs, "environment": environment(),
             "config": config.to_dict(), "groups": summarize_groups(records), "files": records,
             "scaling_trial": str(TRIAL), "scaling_lengths": list(scaling_lengths), "scaling": scaling,
             "rempe2020": REMPE, "failures": failed}

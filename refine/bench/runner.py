@@ -4,6 +4,7 @@ and the heuristic contact baseline (the contacts stage alone, ``method = "heuris
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
 from typing import Any
@@ -16,6 +17,9 @@ from ..pipeline import run
 from .suite import Case
 
 log = logging.getLogger(__name__)
+RUNS = 2  # each file runs this many times; every stage's time is its fastest: a shared 2-core machine drifts 1.1-1.6x
+# between runs of the same computation (opencap_s4_squats1__world: 0.45-0.69 s/s over the whole pipeline, a quiet
+# run and one in a slow spell), and the fastest is the one least disturbed. The figures come from the first run
 
 
 def baseline_config(config: RunConfig) -> RunConfig:
@@ -24,8 +28,9 @@ def baseline_config(config: RunConfig) -> RunConfig:
                                contacts=dataclasses.replace(config.contacts, method="heuristic"))
 
 
-def run_case(case: Case, config: RunConfig) -> dict[str, Any]:
-    """One file through the pipeline, then through the baseline.
+def run_case(case: Case, config: RunConfig, runs: int = RUNS) -> dict[str, Any]:
+    """One file through the pipeline ``runs`` times (each stage timed by its fastest run; see :data:`RUNS`), then
+    through the baseline.
 
     Returns a JSON-ready record: ``stages`` {name: status, seconds, s_per_s (seconds per second of
     motion), message}, ``metrics`` {stage: figures}, ``baseline`` (the heuristic contacts stage's figures).
@@ -44,15 +49,19 @@ def run_case(case: Case, config: RunConfig) -> dict[str, Any]:
                   root_relative=motion.root_relative)
     t0 = time.perf_counter()
     try:
-        result = run(motion, config, truth)
+        results = [run(motion, config, truth) for _ in range(runs)]
         base = run(motion, baseline_config(config), truth)
     except Exception as exc:  # a bug in a stage: record it, go on with the other files, fail the suite
         log.exception("%s: the pipeline raised", case.input)
         return {**record, "stages": {"pipeline": {"status": "failed", "seconds": time.perf_counter() - t0,
                                                   "s_per_s": None, "message": f"{type(exc).__name__}: {exc}"}},
                 "metrics": {}, "baseline": {}}
-    record["stages"] = {r.name: {"status": r.status, "seconds": r.seconds, "s_per_s": r.seconds / motion.duration,
-                                 "message": r.message} for r in result.reports}
+    result = results[0]
+    if any(json.dumps(r.metrics, default=str) != json.dumps(result.metrics, default=str) for r in results[1:]):
+        log.warning("%s: the runs' figures differ (a nondeterministic stage?); the first run's are kept", case.name)
+    seconds = [min(rs) for rs in zip(*([r.seconds for r in res.reports] for res in results), strict=True)]
+    record["stages"] = {r.name: {"status": r.status, "seconds": t, "s_per_s": t / motion.duration,
+                                 "message": r.message} for r, t in zip(result.reports, seconds, strict=True)}
     record["metrics"] = result.metrics
     record["mass_kg"], record["mass_source"] = result.mass, result.mass_source
     record["baseline"] = base.metrics.get("contacts", {})
@@ -61,13 +70,13 @@ def run_case(case: Case, config: RunConfig) -> dict[str, Any]:
     return record
 
 
-def run_cases(groups: dict[str, list[Case]], config: RunConfig) -> list[dict[str, Any]]:
+def run_cases(groups: dict[str, list[Case]], config: RunConfig, runs: int = RUNS) -> list[dict[str, Any]]:
     """:func:`run_case` over every case, logging progress."""
     records = []
     total = sum(len(c) for c in groups.values())
     for case in (c for cases in groups.values() for c in cases):
         log.info("[%d/%d] %s/%s", len(records) + 1, total, case.group, case.name)
-        records.append(run_case(case, config))
+        records.append(run_case(case, config, runs))
     return records
 
 

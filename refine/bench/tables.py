@@ -81,12 +81,15 @@ def group_section(name: str, description: str, g: dict[str, Any]) -> list[str]:
             *_table(["figure", *STAGES], rows), ""]
 
 
-def timing_section(groups: dict[str, Any]) -> list[str]:
+def timing_section(groups: dict[str, Any], runs: int = 1) -> list[str]:
     rows = [[name, *(f"{fmt(g['seconds_per_second'][s]['pooled'], 3)} ({fmt(g['seconds_per_second'][s]['worst'], 3)})"
                      for s in (*STAGES, "total"))] for name, g in groups.items()]
     return ["## Time per stage", "", "Seconds of compute per second of motion: all files of the group pooled "
             "(slowest file in brackets); input is loading-free evaluation of the input (floor, rule contacts, body "
-            "model); total adds the stages. Metrics are not timed.", "", *_table(["group", *STAGES, "total"], rows), ""]
+            "model); total adds the stages. Metrics are not timed." + (
+                f" Each file runs {runs} times and each stage counts its fastest run (the same computation's time "
+                "drifts 1.1-1.6x between runs on a shared machine)." if runs > 1 else ""), "",
+            *_table(["group", *STAGES, "total"], rows), ""]
 
 
 def baseline_section(groups: dict[str, Any]) -> list[str]:
@@ -196,7 +199,7 @@ def markdown(doc: dict[str, Any]) -> str:
                            "brackets where lower or higher is better). Definitions: DESIGN 3.4.", ""]
     for name, g in doc["groups"].items():
         lines += group_section(name, DESCRIPTIONS.get(name, name), g)
-    lines += timing_section(doc["groups"]) + baseline_section(doc["groups"])
+    lines += timing_section(doc["groups"], doc.get("runs", 1)) + baseline_section(doc["groups"])
     lines += scaling_section(doc["scaling"], doc["scaling_trial"], doc["scaling_lengths"])
     lines += rempe_section(doc["groups"]) + bone_section(doc["files"])
     lines += appendix(doc["files"])
