@@ -110,10 +110,10 @@ def run(motion: Motion, config: RunConfig | None = None, truth: Truth | None = N
     mass, mass_source = resolve_mass(config, truth)
     t0 = time.perf_counter()
     outputs = [evaluate_input(motion, mass, config)]
+    reports = [StageReport("input", "ok", time.perf_counter() - t0)]
     body = outputs[0].body
     log.info("body model: %s, %.1f kg (mass: %s), %d bodies; each stage rebuilds it on its own joints", body.sex,
              body.mass, mass_source, body.mj_model.nbody - 1)
-    reports = [StageReport("input", "ok", time.perf_counter() - t0)]
     for name in (s for s in STAGE_ORDER if s in config.stages):
         if name not in STAGES:
             log.info("stage %s is not available in this version; skipped", name)

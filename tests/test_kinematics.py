@@ -204,8 +204,8 @@ def test_only_the_ends_of_a_stance_that_rise_are_trimmed():
 
 
 def test_steps_into_and_out_of_a_flight_are_free_when_asked():
-    """A stance edge step weighs landing_weight while another point stands through it, flight_landing when none
-    does (the take-off into a flight and the landing from it), and landing_weight everywhere without it."""
+    """A stance edge step weighs landing_weight while another point stands through it, flight_landing_weight (0) when
+    none does (the take-off into a flight and the landing from it) with free_flights, and landing_weight without."""
     T = 12
     contacts = np.zeros((T, 4), bool)
     contacts[0:5, 0] = True  # left heel; the right heel stands through its lift-off at step 4 -> 5
@@ -215,10 +215,10 @@ def test_steps_into_and_out_of_a_flight_are_free_when_asked():
     config = KinematicsConfig()
     full = 60.0 / config.planted_speed_mps
 
-    def planted(flight_landing):
-        return _Weights.of(Terms(y, w, True, 60.0, contacts, config=config, flight_landing=flight_landing)).planted
+    def planted(free_flights):
+        return _Weights.of(Terms(y, w, True, 60.0, contacts, config=config, free_flights=free_flights)).planted
 
-    free, held = planted(0.0), planted(None)
+    free, held = planted(True), planted(False)
     assert free[4, 0] == held[4, 0] == pytest.approx(config.landing_weight * full)  # the other foot stands
     assert free[7, 2] == free[9, 1] == 0.0  # into and out of the flight
     assert held[7, 2] == held[9, 1] == pytest.approx(config.landing_weight * full)

@@ -203,7 +203,7 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     # input's scale; W-MPJPE after one similarity alignment 204 -> 132 mm)
     terms = Terms(y, base_w.copy(), motion.root_relative, motion.fps, labels, config=config,
                   image=_image_terms(image, start, config, 0),
-                  flight_landing=config.flight_landing_weight if motion.root_relative else None)
+                  free_flights=motion.root_relative)
     probe = dataclasses.replace(terms, config=dataclasses.replace(config,
                                                                    max_iterations=config.precision_probe_iterations))
     q, rep1 = solve_windows(skel, skel.initial_params(start), probe)

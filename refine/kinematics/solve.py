@@ -142,7 +142,7 @@ class Terms:
     held: int = 0  # the first frames stay at q0 (the seam of a windowed fit)
     support: np.ndarray | None = None  # (T, 4) height above the floor of each point's support (None: all 0)
     image: Keypoints | None = None  # image keypoints and their camera: the image term
-    flight_landing: float | None = None  # planted weight of the steps into and out of a flight (None: landing_weight)
+    free_flights: bool = False  # the steps into and out of a flight weigh config.flight_landing_weight
 
     def window(self, a: int, b: int, held: int = 0) -> Terms:
         """The terms of frames [a, b), the first ``held`` of them held."""
@@ -175,9 +175,9 @@ class _Weights:
         step = terms.contacts[1:] | terms.contacts[:-1]  # into and out of contact too: the foot lands still
         both = terms.contacts[1:] & terms.contacts[:-1]
         landing = np.full(both.shape, c.landing_weight)
-        if terms.flight_landing is not None:
+        if terms.free_flights:
             others = both.sum(axis=1, keepdims=True) - both  # the other points standing through each step
-            landing[others == 0] = terms.flight_landing
+            landing[others == 0] = c.flight_landing_weight
         planted = terms.fps / c.planted_speed_mps * np.where(both, 1.0, landing) * step
         stay = np.zeros(terms.contacts.shape)
         stay[1:] += planted**2
