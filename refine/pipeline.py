@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .body import BodyModel, body_and_com
+from .body import BodyModel, body_and_com, qpos_from_joints
 from .config import STAGE_ORDER, RunConfig
 from .contacts import ContactSchedule, rule_contacts
 from .contacts.stage import contacts_stage
@@ -90,6 +90,13 @@ def evaluate_input(motion: Motion, mass: float, config: RunConfig) -> StageOutpu
     return StageOutput("input", motion, contacts, floor, body, com)
 
 
+def _body_com(output: StageOutput) -> np.ndarray | None:
+    """The body model's COM of the stage's joints where the stage writes another COM (dynamics), else None."""
+    if output.forces is None:
+        return None
+    return output.body.com(qpos_from_joints(output.body, output.motion.joints, output.motion.joint_names))
+
+
 def resolve_mass(config: RunConfig, truth: Truth | None) -> tuple[float, str]:
     if config.mass is not None:
         return float(config.mass), "given"
@@ -130,5 +137,5 @@ def run(motion: Motion, config: RunConfig | None = None, truth: Truth | None = N
         reports.append(StageReport(name, "ok", time.perf_counter() - t0))
         log.info("stage %s done in %.2f s", name, reports[-1].seconds)
     metrics = {o.name: compute_metrics(o.motion, o.floor, o.contacts, o.com, mass, o.forces, truth,
-                                       config.thresholds) for o in outputs}
+                                       config.thresholds, _body_com(o)) for o in outputs}
     return Result(motion, outputs, reports, config, mass, mass_source, metrics, truth)

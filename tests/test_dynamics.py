@@ -15,7 +15,7 @@ from refine.body import body_and_com
 from refine.contacts.schedule import ContactSchedule
 from refine.dynamics import DynamicsConfig, fit_dynamics
 from refine.dynamics.problem import Problem
-from refine.dynamics.recovery import _carry_feet
+from refine.dynamics.recovery import _carry_feet, com_goal, pull
 from refine.dynamics.reference import Reference
 from refine.dynamics.support import unsupported_flights
 from refine.dynamics.timing import refine_timing
@@ -315,6 +315,44 @@ def test_a_standing_foot_is_carried_whole_onto_its_optimized_points():
     untouched = [j for j in range(len(IDX)) if j not in (IDX["l_heel"], IDX["l_toe"], IDX["l_ankle"])]
     np.testing.assert_array_equal(target[0, untouched], before[0, untouched])
     np.testing.assert_array_equal(target[2], before[2])  # no foot standing
+
+
+def test_the_final_com_keeps_a_precise_body_and_falls_freely_in_flight():
+    """The recovery's COM goal c* + g: an estimate goes all the way onto the optimized COM; a precise body keeps
+    the share 1 - k of its offset in stance, never more than com_gap_max_m, and in flight the gap is smoothed so
+    the joints' own COM falls as freely as the optimized one."""
+    config = DynamicsConfig()
+    assert pull(0.025, config) > 0.95 and pull(0.003, config) < 0.3  # a monocular estimate, a capture
+    T = 200
+    t = np.arange(T) / FPS
+    flight = (t > 0.8) & (t < 1.2)
+    com_opt = np.stack([t, 0 * t, 1.0 + 0.1 * np.sin(t)], axis=1)
+    offset = np.zeros((T, 3))
+    offset[:, 0] = 0.004 * np.sin(2 * np.pi * 1.5 * t) + 0.0005 * np.sin(2 * np.pi * 20 * t)  # slow + jitter
+    offset[:, 1] = np.where(t > 1.6, 0.05, 0.0)  # a 5 cm disagreement at the end
+    k = 0.2
+    np.testing.assert_array_equal(com_goal(com_opt + offset, com_opt, FPS, 1.0, flight, config), com_opt)
+    gap = com_goal(com_opt + offset, com_opt, FPS, k, flight, config) - com_opt
+    stance = ~np.convolve(flight, np.ones(5), "same").astype(bool) & (t < 1.6)  # 3+ frames off the flight
+    np.testing.assert_allclose(gap[stance, 0], (1 - k) * offset[stance, 0], atol=2e-4)
+    assert np.linalg.norm(gap, axis=1).max() <= config.com_gap_max_m + 1e-12
+    assert np.linalg.norm(gap[t > 1.7], axis=1).min() > 0.9 * config.com_gap_max_m  # held at the bound
+    acc = lambda x: np.abs(np.diff(x, 2, axis=0))[flight[1:-1]].max() * FPS**2  # noqa: E731
+    assert acc(gap[:, 0]) < 0.3 * acc((1 - k) * offset[:, 0])  # the jitter's 20 Hz acceleration is gone in flight
+
+
+def test_a_precise_capture_keeps_its_joints(tmp_path):
+    """Clean mocap in (the sample walk's truth): the dynamics moves the joints little (issue 5: W-MPJPE at most
+    1.05 x the kinematic fit's; the body model's COM error is left as a gap under 1 cm instead of moving the
+    whole body by it), while the written COM obeys the dynamics with the written forces."""
+    truth = refine.load_truth(SAMPLES / "walk_truth.npz")
+    res = refine.run(refine.load(SAMPLES / "walk_truth.npz"), truth=truth)
+    assert res.failed is None and res.final.solver["input_precision"] == "precise"
+    m = res.metrics["dynamics"]
+    assert m["w_mpjpe_mm"] <= 1.05 * res.metrics["kinematics"]["w_mpjpe_mm"]
+    assert m["residual_mean_pct_bw"] <= 1.0
+    assert 0.0 < m["com_gap_max_mm"] < 10.0
+    assert m["skate_pct"] == 0.0
 
 
 def test_windows_stitch_into_one_motion_that_obeys_the_dynamics_and_matches_the_single_nlp(sample_result):

@@ -86,6 +86,17 @@ class DynamicsConfig:
         held up by something the model lacks (hands on a bar or an obstacle): the stage then refuses
         (:mod:`refine.dynamics.support`). Real flights: under 1 cm; the parkour hangs and vaults of
         ../shared/data: 0.12-1.9 m.
+    body_com_sigma_m : how far the body model's COM of a pose may lie from the person's, m (a segment table's
+        masses are a population's): the full-body recovery moves the kinematic body the share
+        sigma_x^2 / (sigma_x^2 + body_com_sigma_m^2) of the way onto the optimized trajectory, sigma_x the
+        kinematic fit's noise (:mod:`refine.dynamics.recovery`). The plates' double-integrated COM lies 2.4-4.3
+        mm RMS from the body model's COM of the clean walks of ../shared/data (gait2354, rajagopal,
+        opencap walking1, opensim walking2, after a quadratic drift).
+    com_gap_max_m : the largest gap the recovery leaves between the written (optimized) COM and the final
+        joints' own COM, m (issue 5's validity bound is 1 cm).
+    gap_accel_sigma_mps2 : in flight the second difference of that gap costs as much at this acceleration as a
+        gap of body_com_sigma_m: the joints' own COM falls freely as the optimized one does (0.5 m/s^2 = 5 % of
+        body weight).
     window_s : the longest motion solved as one NLP, s; longer inputs are solved in windows of this
         length, one after the other, each starting from the previous one's solution at the seam
         (:mod:`refine.dynamics.windows`): cost linear in length, memory bounded.
@@ -121,5 +132,8 @@ class DynamicsConfig:
     tolerance: float = 1e-6
     flight_min_s: float = 0.3
     flight_tolerance_m: float = 0.08
+    body_com_sigma_m: float = 0.005
+    com_gap_max_m: float = 0.008
+    gap_accel_sigma_mps2: float = 0.5
     window_s: float = 10.0
     overlap_s: float = 1.0

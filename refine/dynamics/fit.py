@@ -35,7 +35,8 @@ LOADED_BW = 0.05  # a point carrying more than this (body weights) counts in the
 
 @dataclass(frozen=True, eq=False)
 class DynamicFit:
-    """The final motion, its COM (exactly the optimized one), the contact forces that move it (T, 4, 3)
+    """The final motion, its COM (exactly the optimized one; the joints' own body-model COM lies within
+    ``DynamicsConfig.com_gap_max_m`` of it, :mod:`refine.dynamics.recovery`), the contact forces that move it (T, 4, 3)
     N world frame and where each acts (T, 4, 3) (its contact point, across its foot's sole; a toe's also on its
     pad, ahead of the toe),
     the final contact schedule, the floor and the solver's report."""
@@ -95,7 +96,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
         if config.timing_rounds:
             log.warning("dynamics: the contact-timing loop runs on one window only; skipped for this %d-window "
                         "input", sol.report["windows"])
-    motion, gaps = recover_body(fit.motion, fit.skeleton, ref, sol)
+    motion, gaps = recover_body(fit.motion, fit.skeleton, ref, sol, fit.report.get("fit_noise_m", math.inf), config)
     ahead, beside = _offsets(sol, ref.frame[:, 2])
     report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
               "windows": first.get("windows", 1), "window_frames": first.get("window_frames", ref.n_frames),
@@ -111,8 +112,10 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
               "toe_pad_max_m": float(ahead.max()) if ahead.size else 0.0,
               "sole_offset_mean_m": float(beside.mean()) if beside.size else 0.0,
               "sole_offset_max_m": float(beside.max()) if beside.size else 0.0, **gaps}
-    log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; foot gap %.1f mm mean",
-             report["status"], report["iterations"], len(moves), report["seconds"], 1000 * gaps["foot_gap_mean_m"])
+    log.info("dynamics: %s after %d iterations (%d timing moves), %.2f s; the body %.0f %% of the way onto it, COM "
+             "gap %.1f mm mean, foot gap %.1f mm mean", report["status"], report["iterations"], len(moves),
+             report["seconds"], 100 * gaps["recovery_pull"], 1000 * gaps["com_gap_mean_m"],
+             1000 * gaps["foot_gap_mean_m"])
     source = fit.contacts.source + (" (dynamics timing)" if moves else "")
     schedule = ContactSchedule(sol.contacts, fit.contacts.scores, source)
     return DynamicFit(motion, sol.com, sol.forces, sol.force_points, schedule, fit.floor, report)

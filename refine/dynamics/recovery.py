@@ -1,18 +1,27 @@
 """Full-body recovery: the articulated body brought onto the optimized COM, orientation and feet.
 
-1. Target pose per frame: the kinematic pose turned by the optimized extra rotation theta_t about
-   its COM and carried onto the optimized COM, y_t = c*_t + R(theta_t) (x_k,t - c_k,t) (a rigid
-   motion of a constant-length skeleton, so still a valid pose); standing contact points are
-   replaced by the optimized ones p*, and the rest of a standing foot (its ankle, its other point when
-   free) is carried by the mean of its standing points' moves p* - y, so that the foot's target keeps its
-   shape (a free toe beside a standing heel would otherwise pull that heel off p*).
+0. How far (:func:`pull`): the kinematic body and the optimized trajectory are two estimates of where the body is.
+   The kinematic one is off by about its input's noise sigma_x (the kinematic fit's residual: 2-4 mm on mocap,
+   2-3 cm on monocular estimates); the optimized COM by the body model's own error sigma_b (a segment table
+   puts the COM of a given pose a few mm off the person's, :attr:`DynamicsConfig.body_com_sigma_m`). The body
+   goes the share k = sigma_x^2 / (sigma_x^2 + sigma_b^2) of the way to the optimized orientation and feet, and
+   its COM to c*_t + g_t, g the smallest smooth gap (:func:`com_goal`): an estimate moves nearly all the way, a
+   precise capture keeps its own body within a few mm of the optimized COM while its COM's acceleration keeps
+   the optimized one's (the gap's second difference costs per ``gap_accel_sigma_mps2``).
+1. Target pose per frame: the kinematic pose turned by k theta_t about its COM and carried onto the goal
+   c*_t + g_t, y_t = c*_t + g_t + R(k theta_t) (x_k,t - c_k,t) (a rigid motion of a constant-length skeleton,
+   so still a valid pose); standing contact points are replaced by p_k + k (p* - p_k), the kinematic ones moved
+   that share onto the optimized ones p*, and the rest of a standing foot (its ankle, its other point when
+   free) is carried by the mean of its standing points' moves, so that the foot's target keeps its
+   shape (a free toe beside a standing heel would otherwise pull that heel off its point).
 2. Inverse kinematics of the kinematic stage's skeleton to that target, frame by frame, with its
    floor terms (:func:`refine.kinematics.windows.solve_windows`); then again with every joint but
-   the standing points carried by the remaining COM gap c*_t - COM(x_t), so that the shift of
+   the standing points carried by the remaining gap to the goal, so that the shift of
    step 3 is small (it moves standing feet too).
-3. Each frame is translated by c*_t - COM(x_t): the body model's COM is then exactly c* (COM is
-   linear in a rigid translation), so the optimized forces are the ones that make this motion's
-   COM obey m c'' = sum f + m g. The foot gap that remains is reported.
+3. Each frame is translated by its remaining gap to the goal: the body model's COM is then exactly c* + g
+   (COM is linear in a rigid translation). The written COM is c*, which the optimized forces make obey
+   m c'' = sum f + m g exactly; the body's own COM is off it by g (reported, ``com_gap_*``), and so are
+   its feet by the foot gap.
 """
 
 from __future__ import annotations
@@ -21,6 +30,7 @@ import dataclasses
 import math
 
 import numpy as np
+from scipy.linalg import solveh_banded
 from scipy.spatial.transform import Rotation
 
 from ..body import qpos_from_joints
@@ -28,6 +38,7 @@ from ..kinematics.skeleton import IDX, Skeleton
 from ..kinematics.solve import FOOT, KinematicsConfig, Terms
 from ..kinematics.windows import solve_windows
 from ..motion import Motion
+from .config import DynamicsConfig
 from .problem import Solution
 from .reference import Reference
 
@@ -75,36 +86,77 @@ def _carry_feet(target: np.ndarray, points: np.ndarray, near: np.ndarray) -> Non
         target[:, idx] = np.where(held[..., None], points[:, cols], target[:, idx] + move[:, None])
 
 
-def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Solution
-                 ) -> tuple[Motion, dict[str, float | str | int]]:
-    """The final motion on the optimized trajectory, and its gaps (m) and IK report."""
+def pull(input_noise_m: float, config: DynamicsConfig) -> float:
+    """k = sigma_x^2 / (sigma_x^2 + sigma_b^2): the share of the way from the kinematic body to the optimized
+    trajectory that the final body goes, sigma_x the kinematic fit's noise, sigma_b ``body_com_sigma_m``."""
+    vx, vb = input_noise_m**2, config.body_com_sigma_m**2
+    return float(vx / (vx + vb)) if vx + vb > 0 else 1.0
+
+
+def com_goal(com_k: np.ndarray, com_opt: np.ndarray, fps: float, k: float, flight: np.ndarray,
+             config: DynamicsConfig) -> np.ndarray:
+    """c* + g (T, 3): the optimized COM and the share of the kinematic COM's offset d = c_k - c* that the final
+    body keeps, g = argmin sum_t |g_t - g0_t|^2 + sum_(t in flight) sigma_b^2 |g''_t / gap_accel_sigma_mps2|^2,
+    g0 = v / (1 + |v / g_max|^4)^(1/4) with v = (1 - k) d and g_max = ``com_gap_max_m`` (a smooth bound on the gap),
+    g'' the central second difference: in flight the joints' own COM falls as freely as the optimized one (per axis
+    one symmetric pentadiagonal system, linear in T); |g| <= g_max also after it."""
+    v = (1 - k) * (com_k - com_opt)
+    g0 = v / (1.0 + (np.linalg.norm(v, axis=1, keepdims=True) / config.com_gap_max_m) ** 4) ** 0.25
+    T = len(g0)
+    rows = np.asarray(flight[1:-1], float) * (config.body_com_sigma_m * fps**2 / config.gap_accel_sigma_mps2) ** 2
+    if T < 3 or not rows.any():
+        return com_opt + g0
+    # D2^T diag(rows) D2 (D2 the (T-2, T) second difference) as upper banded rows, offsets 2, 1, 0
+    ab = np.zeros((3, T))
+    ab[0, 2:] = rows
+    ab[1, 1:-1] -= 2 * rows
+    ab[1, 2:] -= 2 * rows
+    ab[2, :-2] += rows
+    ab[2, 1:-1] += 4 * rows
+    ab[2, 2:] += rows
+    ab[2] += 1.0
+    g = solveh_banded(ab, g0)
+    size = np.linalg.norm(g, axis=1, keepdims=True)
+    return com_opt + g * np.minimum(1.0, config.com_gap_max_m / np.maximum(size, 1e-12))
+
+
+def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Solution, input_noise_m: float = math.inf,
+                 config: DynamicsConfig | None = None) -> tuple[Motion, dict[str, float | str | int]]:
+    """The final motion on the optimized trajectory, and its gaps (m) and IK report. ``input_noise_m``: the
+    kinematic fit's noise (infinite: the body goes all the way onto the optimized trajectory)."""
+    config = config or DynamicsConfig()
+    k = pull(input_noise_m, config) if math.isfinite(input_noise_m) else 1.0
     x_k = motion.joints
-    turn = Rotation.from_rotvec(sol.theta).as_matrix()  # (T, 3, 3)
-    target = sol.com[:, None] + np.einsum("tab,tjb->tja", turn, x_k - ref.com[:, None])
+    goal = com_goal(ref.com, sol.com, motion.fps, k, ~sol.contacts.any(axis=1), config)
+    turn = Rotation.from_rotvec(k * sol.theta).as_matrix()  # (T, 3, 3)
+    target = goal[:, None] + np.einsum("tab,tjb->tja", turn, x_k - ref.com[:, None])
     on = sol.contacts
     points = _landing_points(sol.points, on, ref.floor.normal)
     near = ~np.isnan(points[..., 0])
+    points = np.where(near[..., None], x_k[:, FOOT] + k * (points - x_k[:, FOOT]), np.nan)
     w = np.ones(x_k.shape[:2])
     w[:, FOOT] = np.where(near, STANCE_POINT_WEIGHT, 1.0)
     _carry_feet(target, points, near)
     q = skeleton.initial_params(target)
     passes = []
-    for k in range(COM_PASSES):  # carry the free joints by the COM gap, the standing points stay on p*
-        config = IK_CONFIG if k == 0 else dataclasses.replace(IK_CONFIG, max_iterations=COM_PASS_ITERATIONS)
-        terms = Terms(target, w, False, motion.fps, on, ref.floor.normal, ref.floor.point, config,
+    for p in range(COM_PASSES):  # carry the free joints by the gap to the goal, the standing points stay on theirs
+        ik_config = IK_CONFIG if p == 0 else dataclasses.replace(IK_CONFIG, max_iterations=COM_PASS_ITERATIONS)
+        terms = Terms(target, w, False, motion.fps, on, ref.floor.normal, ref.floor.point, ik_config,
                       support=ref.support)
         q, ik = solve_windows(skeleton, q, terms)
         passes.append(ik)
         x, _ = skeleton.forward(q)
         com = ref.body.com(qpos_from_joints(ref.body, x, motion.joint_names))
-        target = target + (sol.com - com)[:, None]
+        target = target + (goal - com)[:, None]
         target[:, FOOT] = np.where(near[..., None], points, target[:, FOOT])
-    com_gap = np.linalg.norm(sol.com - com, axis=1)
-    x = x + (sol.com - com)[:, None]
+    shift = np.linalg.norm(goal - com, axis=1)
+    x = x + (goal - com)[:, None]
+    com_gap = np.linalg.norm(goal - sol.com, axis=1)
     foot = x[:, FOOT]
     foot_gap = np.linalg.norm(foot - sol.points, axis=2)[on] if on.any() else np.zeros(1)
     report = {"ik_status": passes[0]["status"], "ik_iterations": sum(p["iterations"] for p in passes),
-              "com_gap_before_shift_mean_m": float(com_gap.mean()), "com_gap_before_shift_max_m": float(com_gap.max()),
+              "recovery_pull": k, "com_gap_mean_m": float(com_gap.mean()), "com_gap_max_m": float(com_gap.max()),
+              "final_shift_mean_m": float(shift.mean()), "final_shift_max_m": float(shift.max()),
               "foot_gap_mean_m": float(foot_gap.mean()), "foot_gap_max_m": float(foot_gap.max()),
               "pelvis_shift_max_m": float(np.linalg.norm(x[:, IDX["pelvis"]] - x_k[:, IDX["pelvis"]], axis=1).max())}
     return motion.with_joints(x), report

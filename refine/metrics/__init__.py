@@ -21,9 +21,13 @@ FEET_MASK = np.array([n in CONTACT_POINTS for n in CANONICAL_JOINTS])
 
 def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com: np.ndarray, mass: float,
                     forces: np.ndarray | None = None, truth: Truth | None = None,
-                    th: Thresholds | None = None) -> dict[str, Any]:
+                    th: Thresholds | None = None, body_com: np.ndarray | None = None) -> dict[str, Any]:
     """Every figure of DESIGN 3.4 for one motion, as a flat dict of numbers (NaN where undefined; with a truth,
     also the per-bone dict ``bone_errors_sim_pct``).
+
+    ``body_com``: the body model's COM of the joints where it is not ``com`` (the dynamics stage writes the
+    optimized COM): the implied-force figures (ballistic, implied GRF) are then the joints', and the gap between
+    the two is reported.
 
     Float and skate use ``contacts`` (the stage's own labels, named in ``contact_labels``); with a
     truth that has contacts, ``*_truth_labels`` variants use the measured ones, and contact F1 is
@@ -34,7 +38,7 @@ def compute_metrics(motion: Motion, floor: Floor, contacts: ContactSchedule, com
     out: dict[str, Any] = {"contact_labels": contacts.source, "fps": motion.fps, "frames": motion.n_frames}
     out.update(foot_metrics(pts, motion.fps, floor, contacts.feet, th))
     out.update(force_metrics(com, motion.fps, mass, contacts.flight, forces, contacts.labels, th.friction_mu,
-                             floor.normal))
+                             floor.normal, body_com))
     if truth is None:
         return out
     if truth.joints.shape[0] != motion.n_frames:

@@ -18,8 +18,9 @@ def implied_force(com: np.ndarray, fps: float, mass: float, up: np.ndarray = Z_U
 
 def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
                   forces: np.ndarray | None = None, contacts: np.ndarray | None = None,
-                  mu: float = 0.7, up: np.ndarray = Z_UP) -> dict[str, float]:
-    """Implied GRF mean/max over supported frames and ballistic share over flight frames, % body weight.
+                  mu: float = 0.7, up: np.ndarray = Z_UP, body_com: np.ndarray | None = None) -> dict[str, float]:
+    """Implied GRF mean/max over supported frames and ballistic share over flight frames, % body weight, of
+    ``body_com`` (the body model's COM of the joints) where given, else of ``com``.
 
     With reported ``forces`` (T, 4, 3) (dynamics stage): residual |sum f - m (c'' - g)| mean/max,
     friction-pyramid violations (tangential component larger than mu x normal component, normal
@@ -28,7 +29,8 @@ def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
     bw = mass * GRAVITY_MPS2
     up = np.asarray(up) / np.linalg.norm(up)
     F = implied_force(com, fps, mass, up)
-    mag = np.linalg.norm(F, axis=1)[1:-1]
+    F_body = F if body_com is None else implied_force(body_com, fps, mass, up)
+    mag = np.linalg.norm(F_body, axis=1)[1:-1]
     fl = flight[1:-1]
     out = {
         "implied_grf_mean_pct_bw": float(100 * mag[~fl].mean() / bw) if (~fl).any() else float("nan"),
@@ -36,6 +38,9 @@ def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
         "ballistic_pct_bw": float(100 * mag[fl].mean() / bw) if fl.any() else 0.0,
         "flight_frames": int(flight.sum()),
     }
+    if body_com is not None:  # the written COM against the joints' own (their gap is the recovery's)
+        gap = np.linalg.norm(com - body_com, axis=1)
+        out["com_gap_mean_mm"], out["com_gap_max_mm"] = float(1000 * gap.mean()), float(1000 * gap.max())
     if forces is not None and np.any(forces):
         total = forces.sum(axis=1)
         res = np.linalg.norm(total - F, axis=1)[1:-1]
