@@ -92,9 +92,9 @@ def test_standing_still_carries_body_weight_with_the_centre_of_pressure_under_th
 def test_quiet_stance_holds_the_load_split_still_under_a_wiggling_com():
     """Standing on both feet for 2 s with the COM wiggling 5 mm sideways at 1.5 Hz (an estimate's noise): quiet
     stance, in which the prior holds the total force along the floor and the load split stiller; without it the
-    wiggle's sideways force moves load between the feet over twice as much (std 0.017 against 0.041 at the
-    default 0.1 BW; 0.008 at 0.05). A stance shorter than 0.5 s, or one that carries twice body weight, is not
-    quiet."""
+    wiggle's sideways force moves load between the feet over twice as much (std 0.007 against 0.025 at the
+    default 0.1 BW, with an estimate's COM tracking scale, which fit_dynamics uses where this prior applies).
+    A stance shorter than 0.5 s, or one that carries twice body weight, is not quiet."""
     T = 200
     t = np.arange(T) / FPS
     path = np.zeros((T, 3))
@@ -107,7 +107,9 @@ def test_quiet_stance_holds_the_load_split_still_under_a_wiggling_com():
     assert not lifted.quiet(standing, 0.5, 0.25).any()
     mid = slice(20, -20)
     share, along = {}, {}
-    for key, config in (("quiet", DynamicsConfig()), ("off", DynamicsConfig(quiet_stance_s=math.inf))):
+    estimate = DynamicsConfig(com_sigma_m=DynamicsConfig().com_sigma_estimated_m)
+    for key, config in (("quiet", estimate), ("off", DynamicsConfig(com_sigma_m=estimate.com_sigma_m,
+                                                                      quiet_stance_s=math.inf))):
         sol = Problem(ref, config).solve(standing)
         assert sol.success
         left = sol.forces[:, :2, 2].sum(axis=1) / sol.forces[..., 2].sum(axis=1)
@@ -157,7 +159,9 @@ def test_a_toe_holds_the_body_still_on_its_pad_ahead_of_the_toe_point():
 
 def test_a_foot_holds_the_body_still_with_its_sole_beside_the_heel_toe_line():
     """The COM 2 cm beside the left foot's heel-toe line, midway along it: the load's centre of pressure moves
-    across the sole, under the COM, and the body stays; on the line alone (no sole) it cannot."""
+    across the sole, under the COM, and the body stays; on the line alone (no sole) it cannot, and moves (how far
+    depends on the COM tracking scale: 9 mm at the default 1 cm, 14 mm at 2 cm, against 0.2 and 1.1 with the
+    sole)."""
     ref = _on_the_left_foot(np.array([-0.1, 0.02]), [0, 1])
     mid = slice(50, 150)
     np.testing.assert_allclose(ref.com[0, :2] - ref.points[0, :2, :2].mean(axis=0), [0.0, 0.02], atol=2e-3)
@@ -169,7 +173,8 @@ def test_a_foot_holds_the_body_still_with_its_sole_beside_the_heel_toe_line():
     np.testing.assert_allclose(cop, sol.com[mid, :2], atol=3e-3)
     np.testing.assert_allclose(sol.com[mid], ref.com[mid], atol=3e-3)
     on_line = Problem(ref, DynamicsConfig(sole_half_width=0.0)).solve(ref.contacts)
-    assert on_line.success and np.abs(on_line.com[mid] - ref.com[mid]).max() > 0.01
+    moved = np.abs(on_line.com[mid] - ref.com[mid]).max()
+    assert on_line.success and moved > 0.005 and moved > 10 * np.abs(sol.com[mid] - ref.com[mid]).max()
 
 
 def _weight_shift(T: int = 80) -> tuple[Reference, np.ndarray]:
@@ -319,7 +324,7 @@ def test_a_standing_foot_is_carried_whole_onto_its_optimized_points():
 
 def test_the_final_com_keeps_a_precise_body_and_falls_freely_in_flight():
     """The recovery's COM goal c* + g: an estimate goes all the way onto the optimized COM; a precise body keeps
-    the share 1 - k of its offset in stance, never more than com_gap_max_m, and in flight the gap is smoothed so
+    the share 1 - k of its offset in stance, never more than gap_max_m, and in flight the gap is smoothed so
     the joints' own COM falls as freely as the optimized one."""
     config = DynamicsConfig()
     assert pull(0.025, config) > 0.95 and pull(0.003, config) < 0.3  # a monocular estimate, a capture
@@ -335,8 +340,8 @@ def test_the_final_com_keeps_a_precise_body_and_falls_freely_in_flight():
     gap = com_goal(com_opt + offset, com_opt, FPS, k, flight, config) - com_opt
     stance = ~np.convolve(flight, np.ones(5), "same").astype(bool) & (t < 1.6)  # 3+ frames off the flight
     np.testing.assert_allclose(gap[stance, 0], (1 - k) * offset[stance, 0], atol=2e-4)
-    assert np.linalg.norm(gap, axis=1).max() <= config.com_gap_max_m + 1e-12
-    assert np.linalg.norm(gap[t > 1.7], axis=1).min() > 0.9 * config.com_gap_max_m  # held at the bound
+    assert np.linalg.norm(gap, axis=1).max() <= config.gap_max_m + 1e-12
+    assert np.linalg.norm(gap[t > 1.7], axis=1).min() > 0.9 * config.gap_max_m  # held at the bound
     acc = lambda x: np.abs(np.diff(x, 2, axis=0))[flight[1:-1]].max() * FPS**2  # noqa: E731
     assert acc(gap[:, 0]) < 0.3 * acc((1 - k) * offset[:, 0])  # the jitter's 20 Hz acceleration is gone in flight
 

@@ -18,8 +18,11 @@ class DynamicsConfig:
         impact rule below follows it too): about that COM's error. On estimated input 4 cm (per-foot vGRF RMSE
         on the 18 noisy walking and running files 17.4 % BW at 2 cm -> 16.0 at 4 cm, 16.1 at 6 cm; at 1 cm the
         forces followed the noise);
-        on precise input 2 cm (at 4 cm the clean drop jump's left foot 23.9 -> 28.2 % BW and its dynamics /
-        kinematics W-MPJPE 1.05 -> 1.15; 1 cm: better running, worse walking).
+        on precise input 1 cm: on the 8 clean force-plate trials of ../shared/data per-foot vGRF RMSE 2 cm -> 1 cm
+        better on both feet of every trial but bmclab's right (9.9 -> 10.1 % BW) and the drop jump's right
+        (10.7 -> 14.7, its left 17.7 -> 12.1); the 6 walks and runs' mean 10.4 -> 9.6, hamner's 11.0 / 8.2 ->
+        9.4 / 6.9. At 5 mm 9.5, but the drop jump's right foot 18.4 and its total force followed the kinematic
+        COM; at 2-3 mm its W-MPJPE doubled.
     orientation_sigma_rad : the body's extra rotation beyond the kinematic motion, rad.
     angmom_sigma : angular momentum tracking, kg m^2/s.
     point_sigma_m : stance contact points tracking the kinematic foot points, m.
@@ -92,8 +95,9 @@ class DynamicsConfig:
         kinematic fit's noise (:mod:`refine.dynamics.recovery`). The plates' double-integrated COM lies 2.4-4.3
         mm RMS from the body model's COM of the clean walks of ../shared/data (gait2354, rajagopal,
         opencap walking1, opensim walking2, after a quadratic drift).
-    com_gap_max_m : the largest gap the recovery leaves between the written (optimized) COM and the final
-        joints' own COM, m (issue 5's validity bound is 1 cm).
+    gap_max_m : the largest gap the recovery leaves between the written (optimized) COM and the final joints' own
+        COM, and between a standing point's optimized place (where its force acts) and the final one, m (issue 5's
+        validity bound on the COM is 1 cm).
     gap_accel_sigma_mps2 : in flight the second difference of that gap costs as much at this acceleration as a
         gap of body_com_sigma_m: the joints' own COM falls freely as the optimized one does (0.5 m/s^2 = 5 % of
         body weight).
@@ -104,7 +108,7 @@ class DynamicsConfig:
         the frames kept).
     """
 
-    com_sigma_m: float = 0.02
+    com_sigma_m: float = 0.01
     com_sigma_estimated_m: float = 0.04
     orientation_sigma_rad: float = 0.05
     angmom_sigma: float = 2.0
@@ -133,7 +137,7 @@ class DynamicsConfig:
     flight_min_s: float = 0.3
     flight_tolerance_m: float = 0.08
     body_com_sigma_m: float = 0.005
-    com_gap_max_m: float = 0.008
+    gap_max_m: float = 0.008
     gap_accel_sigma_mps2: float = 0.5
     window_s: float = 10.0
     overlap_s: float = 1.0

@@ -36,7 +36,7 @@ LOADED_BW = 0.05  # a point carrying more than this (body weights) counts in the
 @dataclass(frozen=True, eq=False)
 class DynamicFit:
     """The final motion, its COM (exactly the optimized one; the joints' own body-model COM lies within
-    ``DynamicsConfig.com_gap_max_m`` of it, :mod:`refine.dynamics.recovery`), the contact forces that move it (T, 4, 3)
+    ``DynamicsConfig.gap_max_m`` of it, :mod:`refine.dynamics.recovery`), the contact forces that move it (T, 4, 3)
     N world frame and where each acts (T, 4, 3) (its contact point, across its foot's sole; a toe's also on its
     pad, ahead of the toe),
     the final contact schedule, the floor and the solver's report."""

@@ -4,16 +4,17 @@
    The kinematic one is off by about its input's noise sigma_x (the kinematic fit's residual: 2-4 mm on mocap,
    2-3 cm on monocular estimates); the optimized COM by the body model's own error sigma_b (a segment table
    puts the COM of a given pose a few mm off the person's, :attr:`DynamicsConfig.body_com_sigma_m`). The body
-   goes the share k = sigma_x^2 / (sigma_x^2 + sigma_b^2) of the way to the optimized orientation and feet, and
-   its COM to c*_t + g_t, g the smallest smooth gap (:func:`com_goal`): an estimate moves nearly all the way, a
-   precise capture keeps its own body within a few mm of the optimized COM while its COM's acceleration keeps
-   the optimized one's (the gap's second difference costs per ``gap_accel_sigma_mps2``).
+   goes the share k = sigma_x^2 / (sigma_x^2 + sigma_b^2) of the way to the optimized orientation, its standing
+   points and its COM keep the share 1 - k of their offsets from the optimized ones, never more than
+   ``gap_max_m`` (:func:`bounded`), and in flight the COM's gap is smoothed so that the joints' own COM falls as
+   freely as the optimized one (:func:`com_goal`): an estimate moves nearly all the way, a precise capture
+   keeps its own body within a few mm of the optimized trajectory.
 1. Target pose per frame: the kinematic pose turned by k theta_t about its COM and carried onto the goal
    c*_t + g_t, y_t = c*_t + g_t + R(k theta_t) (x_k,t - c_k,t) (a rigid motion of a constant-length skeleton,
-   so still a valid pose); standing contact points are replaced by p_k + k (p* - p_k), the kinematic ones moved
-   that share onto the optimized ones p*, and the rest of a standing foot (its ankle, its other point when
-   free) is carried by the mean of its standing points' moves, so that the foot's target keeps its
-   shape (a free toe beside a standing heel would otherwise pull that heel off its point).
+   so still a valid pose); standing contact points are replaced by their goals near the optimized ones p*, and
+   the rest of a standing foot (its ankle, its other point when free) is carried by the mean of its standing
+   points' moves, so that the foot's target keeps its shape (a free toe beside a standing heel would otherwise
+   pull that heel off its point).
 2. Inverse kinematics of the kinematic stage's skeleton to that target, frame by frame, with its
    floor terms (:func:`refine.kinematics.windows.solve_windows`); then again with every joint but
    the standing points carried by the remaining gap to the goal, so that the shift of
@@ -93,15 +94,20 @@ def pull(input_noise_m: float, config: DynamicsConfig) -> float:
     return float(vx / (vx + vb)) if vx + vb > 0 else 1.0
 
 
+def bounded(v: np.ndarray, bound: float) -> np.ndarray:
+    """v / (1 + |v / bound|^4)^(1/4) per vector of the last axis: v itself while small, never longer than bound,
+    and smooth in v (a clip would put a kink into the final motion where a gap reaches the bound)."""
+    return v / (1.0 + (np.linalg.norm(v, axis=-1, keepdims=True) / bound) ** 4) ** 0.25
+
+
 def com_goal(com_k: np.ndarray, com_opt: np.ndarray, fps: float, k: float, flight: np.ndarray,
              config: DynamicsConfig) -> np.ndarray:
     """c* + g (T, 3): the optimized COM and the share of the kinematic COM's offset d = c_k - c* that the final
     body keeps, g = argmin sum_t |g_t - g0_t|^2 + sum_(t in flight) sigma_b^2 |g''_t / gap_accel_sigma_mps2|^2,
-    g0 = v / (1 + |v / g_max|^4)^(1/4) with v = (1 - k) d and g_max = ``com_gap_max_m`` (a smooth bound on the gap),
+    g0 = :func:`bounded` ((1 - k) d, ``gap_max_m``),
     g'' the central second difference: in flight the joints' own COM falls as freely as the optimized one (per axis
     one symmetric pentadiagonal system, linear in T); |g| <= g_max also after it."""
-    v = (1 - k) * (com_k - com_opt)
-    g0 = v / (1.0 + (np.linalg.norm(v, axis=1, keepdims=True) / config.com_gap_max_m) ** 4) ** 0.25
+    g0 = bounded((1 - k) * (com_k - com_opt), config.gap_max_m)
     T = len(g0)
     rows = np.asarray(flight[1:-1], float) * (config.body_com_sigma_m * fps**2 / config.gap_accel_sigma_mps2) ** 2
     if T < 3 or not rows.any():
@@ -117,7 +123,7 @@ def com_goal(com_k: np.ndarray, com_opt: np.ndarray, fps: float, k: float, fligh
     ab[2] += 1.0
     g = solveh_banded(ab, g0)
     size = np.linalg.norm(g, axis=1, keepdims=True)
-    return com_opt + g * np.minimum(1.0, config.com_gap_max_m / np.maximum(size, 1e-12))
+    return com_opt + g * np.minimum(1.0, config.gap_max_m / np.maximum(size, 1e-12))
 
 
 def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Solution, input_noise_m: float = math.inf,
@@ -133,7 +139,7 @@ def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Soluti
     on = sol.contacts
     points = _landing_points(sol.points, on, ref.floor.normal)
     near = ~np.isnan(points[..., 0])
-    points = np.where(near[..., None], x_k[:, FOOT] + k * (points - x_k[:, FOOT]), np.nan)
+    points = np.where(near[..., None], points + bounded((1 - k) * (x_k[:, FOOT] - points), config.gap_max_m), np.nan)
     w = np.ones(x_k.shape[:2])
     w[:, FOOT] = np.where(near, STANCE_POINT_WEIGHT, 1.0)
     _carry_feet(target, points, near)
