@@ -22,7 +22,9 @@ def test_toml_then_flags(tmp_path):
 
 
 BAD = [("masss = 70\n", "unknown key 'masss'"), ("stages = ['physics']\n", "unknown stage"), ("mass = 5\n", "20..250"),
-       ("[load]\nfoo = 1\n", "unknown key 'foo'"), ("mass = = 3\n", "invalid TOML")]
+       ("[load]\nfoo = 1\n", "unknown key 'foo'"), ("mass = = 3\n", "invalid TOML"),
+       ("[dynamics]\ncom_sigma_m = 0.0\n", "com_sigma_m = 0.0 must be above 0"),
+       ("[dynamics]\ntoe_pad = -0.1\n", "toe_pad = -0.1 must be 0 or more")]
 
 
 @pytest.mark.parametrize("text,needle", BAD)
