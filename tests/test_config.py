@@ -24,7 +24,9 @@ def test_toml_then_flags(tmp_path):
 BAD = [("masss = 70\n", "unknown key 'masss'"), ("stages = ['physics']\n", "unknown stage"), ("mass = 5\n", "20..250"),
        ("[load]\nfoo = 1\n", "unknown key 'foo'"), ("mass = = 3\n", "invalid TOML"),
        ("[dynamics]\ncom_sigma_m = 0.0\n", "com_sigma_m = 0.0 must be above 0"),
-       ("[dynamics]\ntoe_pad = -0.1\n", "toe_pad = -0.1 must be 0 or more")]
+       ("[dynamics]\ntoe_pad = -0.1\n", "toe_pad = -0.1 must be 0 or more"),
+       ("[kinematics]\nsigma_data_m = 0\n", "sigma_data_m = 0 must be above 0"),
+       ("[kinematics]\nhuber_m = nan\n", "huber_m = nan must be above 0")]
 
 
 @pytest.mark.parametrize("text,needle", BAD)
@@ -33,3 +35,10 @@ def test_bad_config_is_an_input_error(tmp_path, text, needle):
     path.write_text(text)
     with pytest.raises(InputError, match=needle):
         load_config(path)
+
+
+def test_a_weight_may_turn_its_term_off(tmp_path):
+    path = tmp_path / "off.toml"
+    path.write_text("[kinematics]\nabsolute_weight = 0.0\n[dynamics]\ntoe_pad = 0.0\ntiming_rounds = 0\n")
+    config = load_config(path)
+    assert config.kinematics.absolute_weight == 0.0 and config.dynamics.toe_pad == 0.0

@@ -6,9 +6,9 @@ so the trade-offs do not change with the frame rate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from ..errors import InputError
+from ..validate import check_numbers
 
 
 @dataclass(frozen=True)
@@ -146,19 +146,5 @@ class DynamicsConfig:
 
     def __post_init__(self) -> None:
         """A scale or a bound of 0 or below would divide by zero or empty the problem: say which."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in NON_NEGATIVE:
-                bad = not value >= 0
-            elif f.type in ("float", "int"):  # (the bool is neither)
-                bad = not value > 0
-            else:
-                continue
-            if bad:
-                need = "0 or more" if f.name in NON_NEGATIVE else "above 0"
-                raise InputError(f"[dynamics] {f.name} = {value!r} must be {need} (see refine.DynamicsConfig)")
-
-
-# the fields that may be 0 (off); every other number must be above 0 (inf allowed)
-NON_NEGATIVE = ("toe_pad", "sole_half_width", "ends_s", "timing_rounds", "overlap_s", "timing_demand_bw",
-                "timing_release_bw")
+        check_numbers(self, "dynamics", ("toe_pad", "sole_half_width", "ends_s", "timing_rounds", "overlap_s",
+                                         "timing_demand_bw", "timing_release_bw"))

@@ -56,6 +56,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from ..skeletons import CONTACT_POINTS
+from ..validate import check_numbers
 from .camera import Keypoints
 from .skeleton import CHAIN, IDX, N_DIRS, Skeleton, unit_directions
 
@@ -125,6 +126,12 @@ class KinematicsConfig:
     max_turn_rad: float = 0.5  # the most one step may turn a bone (per frame; see the module docstring)
     window_s: float = 30.0  # longer inputs are fitted in overlapping windows (refine.kinematics.windows)
     overlap_s: float = 1.0  # how far each window runs past the next one's start
+
+    def __post_init__(self) -> None:
+        """A scale of 0 or below would divide by zero: say which (a weight may be 0: that term off)."""
+        check_numbers(self, "kinematics", ("absolute_weight", "absolute_weight_precise", "height_weight",
+                                           "landing_weight", "flight_landing_weight", "image_depth_solves",
+                                           "irls_rounds", "overlap_s"))
 
 
 @dataclass
