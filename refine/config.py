@@ -34,6 +34,7 @@ from .dynamics.config import DynamicsConfig
 from .errors import InputError
 from .kinematics.solve import KinematicsConfig
 from .metrics.plausibility import Thresholds
+from .validate import check_numbers
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -54,6 +55,9 @@ class LoadConfig:
     max_gap_s: float = 0.25
     global_path: str | None = None  # 'keep', 'drop'; None: dropped when its feet never stop (refine.inference)
     intrinsics: tuple[float, ...] | None = None  # camera of the image keypoints: fx, fy, cx, cy or f, pixels; () none
+
+    def __post_init__(self) -> None:
+        check_numbers(self, "load", ("max_gap_s",))  # 0: no gap is filled
 
 
 @dataclass(frozen=True)

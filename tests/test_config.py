@@ -26,7 +26,9 @@ BAD = [("masss = 70\n", "unknown key 'masss'"), ("stages = ['physics']\n", "unkn
        ("[dynamics]\ncom_sigma_m = 0.0\n", "com_sigma_m = 0.0 must be above 0"),
        ("[dynamics]\ntoe_pad = -0.1\n", "toe_pad = -0.1 must be 0 or more"),
        ("[kinematics]\nsigma_data_m = 0\n", "sigma_data_m = 0 must be above 0"),
-       ("[kinematics]\nhuber_m = nan\n", "huber_m = nan must be above 0")]
+       ("[kinematics]\nhuber_m = nan\n", "huber_m = nan must be above 0"),
+       ("[thresholds]\nskate_speed_mps = -0.1\n", "skate_speed_mps = -0.1 must be above 0"),
+       ("[load]\nmax_gap_s = -1.0\n", "max_gap_s = -1.0 must be 0 or more")]
 
 
 @pytest.mark.parametrize("text,needle", BAD)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..floor import Floor
+from ..validate import check_numbers
 
 
 @dataclass(frozen=True)
@@ -18,6 +19,9 @@ class Thresholds:
     skate_speed_mps: float = 0.10
     near_floor_m: float = 0.05
     friction_mu: float = 0.7
+
+    def __post_init__(self) -> None:
+        check_numbers(self, "thresholds")
 
 
 def foot_metrics(points: np.ndarray, fps: float, floor: Floor, feet_contact: np.ndarray,
