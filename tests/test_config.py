@@ -28,7 +28,8 @@ BAD = [("masss = 70\n", "unknown key 'masss'"), ("stages = ['physics']\n", "unkn
        ("[kinematics]\nsigma_data_m = 0\n", "sigma_data_m = 0 must be above 0"),
        ("[kinematics]\nhuber_m = nan\n", "huber_m = nan must be above 0"),
        ("[thresholds]\nskate_speed_mps = -0.1\n", "skate_speed_mps = -0.1 must be above 0"),
-       ("[load]\nmax_gap_s = -1.0\n", "max_gap_s = -1.0 must be 0 or more")]
+       ("[load]\nmax_gap_s = -1.0\n", "max_gap_s = -1.0 must be 0 or more"),
+       ("[dynamics]\nmu = \"0.7\"\n", "mu = '0.7' must be a number")]
 
 
 @pytest.mark.parametrize("text,needle", BAD)
