@@ -3,8 +3,9 @@
 Runs the full pipeline (contacts, kinematics, dynamics) on ../shared/data/forceplate (clean joints)
 and ../shared/data/forceplate_noisy (all frames) and prints one row per file: per-foot vertical GRF
 RMSE (% body weight, each side by its own body weight) and correlation, total vertical GRF RMSE,
-the dynamics residual, ballistic force of the final joints, max implied GRF, W-MPJPE after
-kinematics and after dynamics, and seconds of compute per second of motion per stage.
+the dynamics residual, ballistic force of the final joints, max implied GRF, the gap between the written
+COM and the final joints' own (mean / max, mm), W-MPJPE after kinematics and after dynamics and their
+ratio, and seconds of compute per second of motion per stage.
 
     python benchmarks/dynamics_forces.py [--clean] [--noisy] [--only NAME]
 """
@@ -21,7 +22,7 @@ import refine
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 COLUMNS = ("file", "L rmse", "R rmse", "L r", "R r", "total rmse", "resid %", "ballistic %", "max GRF %",
-           "W-MPJPE kin->dyn", "kin s/s", "dyn s/s")
+           "COM gap mm", "W-MPJPE kin->dyn", "ratio", "kin s/s", "dyn s/s")
 
 
 def row(path: Path, truth_path: Path) -> list[str]:
@@ -36,7 +37,8 @@ def row(path: Path, truth_path: Path) -> list[str]:
     return [path.stem, f"{d['vgrf_left_rmse_pct_bw']:.1f}", f"{d['vgrf_right_rmse_pct_bw']:.1f}",
             f"{d['vgrf_left_r']:.3f}", f"{d['vgrf_right_r']:.3f}", f"{d['vgrf_total_rmse_pct_bw']:.1f}",
             f"{d['residual_mean_pct_bw']:.3f}", f"{d['ballistic_pct_bw']:.1f}", f"{d['implied_grf_max_pct_bw']:.0f}",
-            f"{k[key]:.0f} -> {d[key]:.0f}", f"{sec['kinematics']:.2f}", f"{sec['dynamics']:.2f}"]
+            f"{d['com_gap_mean_mm']:.1f} / {d['com_gap_max_mm']:.1f}", f"{k[key]:.1f} -> {d[key]:.1f}",
+            f"{d[key] / k[key]:.3f}", f"{sec['kinematics']:.2f}", f"{sec['dynamics']:.2f}"]
 
 
 def main() -> None:
