@@ -20,8 +20,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import refine
-from refine.body import qpos_from_joints
 from refine.metrics.accuracy import similarity
+from refine.pipeline import joints_com
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -60,7 +60,7 @@ def main() -> None:
             continue
         kin, dyn = (next(o for o in result.outputs if o.name == n) for n in ("kinematics", "dynamics"))
         joints = dyn.motion.joints
-        final = dyn.body.com(qpos_from_joints(dyn.body, joints, dyn.motion.joint_names))
+        final = joints_com(dyn)
         measured = np.isfinite(z["joints"]).all(axis=(0, 2))
         _, R, shift = similarity(joints[:, measured].reshape(-1, 3), z["joints"][:, measured].reshape(-1, 3))
         valid = np.flatnonzero(z["grf_total_valid"].astype(bool))

@@ -90,7 +90,7 @@ def evaluate_input(motion: Motion, mass: float, config: RunConfig) -> StageOutpu
     return StageOutput("input", motion, contacts, floor, body, com)
 
 
-def _body_com(output: StageOutput) -> np.ndarray | None:
+def joints_com(output: StageOutput) -> np.ndarray | None:
     """The body model's COM of the stage's joints where the stage writes another COM (dynamics), else None."""
     if output.forces is None:
         return None
@@ -137,5 +137,5 @@ def run(motion: Motion, config: RunConfig | None = None, truth: Truth | None = N
         reports.append(StageReport(name, "ok", time.perf_counter() - t0))
         log.info("stage %s done in %.2f s", name, reports[-1].seconds)
     metrics = {o.name: compute_metrics(o.motion, o.floor, o.contacts, o.com, mass, o.forces, truth,
-                                       config.thresholds, _body_com(o)) for o in outputs}
+                                       config.thresholds, joints_com(o)) for o in outputs}
     return Result(motion, outputs, reports, config, mass, mass_source, metrics, truth)

@@ -89,9 +89,12 @@ def _carry_feet(target: np.ndarray, points: np.ndarray, near: np.ndarray) -> Non
 
 def pull(input_noise_m: float, config: DynamicsConfig) -> float:
     """k = sigma_x^2 / (sigma_x^2 + sigma_b^2): the share of the way from the kinematic body to the optimized
-    trajectory that the final body goes, sigma_x the kinematic fit's noise, sigma_b ``body_com_sigma_m``."""
-    vx, vb = input_noise_m**2, config.body_com_sigma_m**2
-    return float(vx / (vx + vb)) if vx + vb > 0 else 1.0
+    trajectory that the final body goes, sigma_x the kinematic fit's noise (inf: all the way), sigma_b
+    ``body_com_sigma_m`` (above 0: :class:`DynamicsConfig` checks it)."""
+    if math.isinf(input_noise_m):
+        return 1.0
+    vx = input_noise_m**2
+    return float(vx / (vx + config.body_com_sigma_m**2))
 
 
 def bounded(v: np.ndarray, bound: float) -> np.ndarray:
@@ -131,7 +134,7 @@ def recover_body(motion: Motion, skeleton: Skeleton, ref: Reference, sol: Soluti
     """The final motion on the optimized trajectory, and its gaps (m) and IK report. ``input_noise_m``: the
     kinematic fit's noise (infinite: the body goes all the way onto the optimized trajectory)."""
     config = config or DynamicsConfig()
-    k = pull(input_noise_m, config) if math.isfinite(input_noise_m) else 1.0
+    k = pull(input_noise_m, config)
     x_k = motion.joints
     goal = com_goal(ref.com, sol.com, motion.fps, k, ~sol.contacts.any(axis=1), config)
     turn = Rotation.from_rotvec(k * sol.theta).as_matrix()  # (T, 3, 3)
