@@ -44,3 +44,48 @@ def synthetic_walk(fps: float = 60.0, seconds: float = 4.0, speed: float = 1.2, 
     J["neck"] = J["pelvis"] + [0, 0, 0.55]
     J["head"] = J["neck"] + [0, 0, 0.22]
     return Motion(np.stack([J[n] for n in CANONICAL_JOINTS], 1), CANONICAL_JOINTS, fps), contact
+
+
+def synthetic_jump(fps: float = 100.0, v0: float = 2.0, rest: float = 0.4, push: float = 0.15
+                   ) -> tuple[Motion, np.ndarray]:
+    """A vertical jump from a crouch with constant bone lengths: still, a push-off that extends the legs by
+    ``v0 push / 2`` at constant acceleration (the hips reach ``v0``), a free flight, a landing that mirrors the
+    push-off, still again. The flight starts at the body model's COM speed at take-off (the legs rise less than the
+    hips) and lasts twice that over g. Returns the motion and its flight frames (T,) bool (every foot point off the
+    floor)."""
+    from refine.body.pose import body_and_com
+
+    g, extension = 9.81, 0.5 * v0 * push
+
+    def stance_pose(s: np.ndarray) -> np.ndarray:
+        T, half = len(s), 0.43  # thigh = shank = half
+        J = {n: np.zeros((T, 3)) for n in CANONICAL_JOINTS}
+        hip_z = 0.08 + 0.84 - extension + s
+        for side, y in (("l", 0.1), ("r", -0.1)):
+            ankle = np.stack([np.zeros(T), np.full(T, y), np.full(T, 0.08)], 1)
+            J[f"{side}_ankle"] = ankle
+            J[f"{side}_heel"], J[f"{side}_toe"] = ankle + [-0.06, 0, -0.05], ankle + [0.14, 0, -0.06]
+            hip = np.stack([np.zeros(T), np.full(T, 0.9 * y), hip_z], 1)
+            J[f"{side}_hip"] = hip
+            forward = np.sqrt(half**2 - ((hip_z - 0.08) / 2) ** 2)
+            J[f"{side}_knee"] = 0.5 * (hip + ankle) + forward[:, None] * [1.0, 0, 0]
+            J[f"{side}_shoulder"] = hip + [0.0, 0.08 if side == "l" else -0.08, 0.5]
+            J[f"{side}_elbow"] = J[f"{side}_shoulder"] + [0, 0, -0.28]
+            J[f"{side}_wrist"] = J[f"{side}_elbow"] + [0.05, 0, -0.25]
+        J["pelvis"] = 0.5 * (J["l_hip"] + J["r_hip"])
+        J["neck"] = J["pelvis"] + [0, 0, 0.55]
+        J["head"] = J["neck"] + [0, 0, 0.22]
+        return np.stack([J[n] for n in CANONICAL_JOINTS], 1)
+
+    ends = stance_pose(np.array([extension - 1e-3, extension]))
+    _, com = body_and_com(ends, CANONICAL_JOINTS, 1.0)
+    v_com = v0 * (com[1, 2] - com[0, 2]) / 1e-3  # the COM's speed when the hips move at v0
+    flight_s = 2 * v_com / g
+    t = np.arange(int((2 * rest + 2 * push + flight_s) * fps)) / fps
+    tau_up, tau_air, tau_down = t - rest, t - rest - push, t - rest - push - flight_s
+    landing = extension - v0 * tau_down + v0 * tau_down**2 / (2 * push)
+    s = np.select([tau_up < 0, tau_air < 0, tau_down < 0, tau_down < push],
+                  [0.0, v0 * tau_up**2 / (2 * push), extension, landing], 0.0)
+    lift = np.where((tau_air >= 0) & (tau_down < 0), v_com * tau_air - g * tau_air**2 / 2, 0.0)
+    joints = stance_pose(s) + lift[:, None, None] * np.array([0, 0, 1.0])
+    return Motion(joints, CANONICAL_JOINTS, fps), lift > 0

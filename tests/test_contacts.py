@@ -8,9 +8,10 @@ import itertools
 import numpy as np
 import pytest
 from conftest import SAMPLES, shared_path
-from synthetic import synthetic_walk
+from synthetic import synthetic_jump, synthetic_walk
 
 import refine
+from refine.contacts.ballistic import BallisticPrior
 from refine.contacts.decode import min_run_ok, viterbi
 from refine.contacts.features import contact_features
 from refine.contacts.ground_line import GroundLinePrior, ground_line_heights
@@ -169,3 +170,55 @@ def test_feet_far_above_the_image_floor_row_are_not_on_the_floor():
     off = detect_contacts(hanging, ContactsConfig(ground_line_max=float("inf")))  # a config file's way to turn it off
     np.testing.assert_array_equal(off.labels, model.predict(hanging, GroundLinePrior(None)).labels)
     assert off.labels[-50:].any() and "floor-row" not in off.source
+
+
+def _root_relative(motion):
+    return motion.with_joints(motion.joints - motion["pelvis"][:, None], root_relative=True)
+
+
+def test_a_jumps_flight_is_found_from_the_pose_alone():
+    """Root-relative, a jump's flight looks like standing still (the feet keep their place under the pelvis), and
+    the model labels all of it contact; the COM over the feet decelerating at twice g at take-off and landing, with
+    a parabola between them that matches the take-off speed, finds it within 3 frames, and the labels there turn
+    to flight. The take-off at the hips' 2.5 m/s (the body model's COM: 2.0 m/s, flight 0.41 s)."""
+    jump, flight = synthetic_jump(v0=2.5)
+    rel = _root_relative(jump)
+    frames = np.flatnonzero(flight)
+    found = BallisticPrior().jumps(rel, np.ones((rel.n_frames, 4), bool))
+    assert len(found) == 1
+    assert abs(found[0].first - frames[0]) <= 3 and abs(found[0].last - frames[-1]) <= 3
+    assert found[0].v0 == pytest.approx(9.81 / 2 * frames.size / rel.fps, rel=0.1)  # flight time = 2 v0 / g
+    on = detect_contacts(rel).labels.any(axis=1)
+    off = detect_contacts(rel, ContactsConfig(jump_flights=False)).labels.any(axis=1)
+    assert off[flight].all()  # the model alone: stance throughout
+    assert on[flight].sum() <= 4 and on[~flight].all()
+
+
+@pytest.mark.parametrize("root_relative", [False, True])
+def test_walking_has_no_jump(root_relative):
+    walk, _ = synthetic_walk(100.0)
+    walk = _root_relative(walk) if root_relative else walk
+    assert BallisticPrior().jumps(walk, np.ones((walk.n_frames, 4), bool)) == []
+
+
+def test_the_jump_rule_finds_the_drop_jumps_flight_in_root_relative_noisy_input():
+    """The force-plate drop jump without its path (forceplate_noisy, root-relative): the 0.4 s flight after the
+    rebound is found where the plates read it, and the foot-level F1 against the plates rises (0.77 -> 0.93 with
+    the shipped model)."""
+    motion = refine.load(shared_path("forceplate_noisy", "opencap_s4_DJ1__rootrel.npz"))
+    truth = refine.load_truth(shared_path("forceplate", "opencap_s4_DJ1.npz"))
+    air = ~truth.contact.any(axis=1) & truth.contact_valid.all(axis=1)
+    edges = np.flatnonzero(np.diff(air[140:].astype(int))) + 141  # after the step off the box: rebound's flight
+    takeoff, landing = edges[1], edges[2] - 1
+    model = ContactModel.load()
+    found = BallisticPrior().jumps(motion, model.predict(motion, ballistic=BallisticPrior(enabled=False)).labels)
+    assert len(found) == 1 and abs(found[0].first - takeoff) <= 3 and abs(found[0].last - landing) <= 3
+
+    def foot_f1(labels):
+        feet = np.stack([labels[:, :2].any(1), labels[:, 2:].any(1)], axis=1)
+        v = truth.contact_valid
+        return np.mean([f1(feet[v[:, k], k], truth.contact[v[:, k], k]) for k in range(2)])
+
+    with_rule = foot_f1(model.predict(motion).labels)
+    assert with_rule > foot_f1(model.predict(motion, ballistic=BallisticPrior(enabled=False)).labels) + 0.1
+    assert with_rule > 0.9

@@ -6,6 +6,7 @@ from datetime import date
 from pathlib import Path
 
 from ..io.atomic import write_text_atomic
+from .ballistic import BallisticPrior
 from .ground_line import GroundLinePrior
 from .model import ContactModel
 
@@ -33,6 +34,7 @@ def write_card(model: ContactModel, path: str | Path) -> None:
     card = model.card
     loto, mp = card["forceplate_noisy_loto"], card["mediapipe33"]
     model.card = {"date": date.today().isoformat(), "forceplate_noisy_loto": compact(loto), "mediapipe33": compact(mp)}
+    jump = BallisticPrior()
     text = f"""# Contact model v{model.version} (`contacts_v1.json`)
 
 Per-frame contact of l_heel, l_toe, r_heel, r_toe. A linear-chain structured model: linear unary
@@ -44,8 +46,13 @@ static camera, as MediaPipe gives). Trained by structured max-margin (Hamming lo
 (`refine/contacts/train.py`). With a static camera's image keypoints one fixed rule, not learned, sits on
 the scores: a foot point more than {GroundLinePrior().max_height} image leg lengths above the clip's floor row
 (`refine/contacts/ground_line.py`: the floor's image row as a line in the body's image scale, so a walk towards
-the camera keeps it) loses its contact score at {GroundLinePrior().slope:g} per leg length; the tables below
-include it. {len(model.weights)} weight vectors, {sum(len(v["w"]) for v in model.weights.values())}
+the camera keeps it) loses its contact score at {GroundLinePrior().slope:g} per leg length. On every input a
+second fixed rule finds the flight of a jump, which no stance could make (`refine/contacts/ballistic.py`): the
+COM height over the lowest foot point decelerating at more than {jump.kink_g:g} g at take-off and at landing
+(a floor pushes, it cannot pull), the parabola between them matching the take-off speed within
+{100 * jump.speed_tolerance:.0f} % and rising at least {jump.min_rise:g} leg lengths; its frames lose
+{jump.penalty:g} of their contact scores and are decoded again. The tables below include both rules.
+{len(model.weights)} weight vectors, {sum(len(v["w"]) for v in model.weights.values())}
 numbers in all. Inference took at most {max(r["seconds_per_second"] for r in loto["rows"]):.3f} s per second of
 motion on the held-out files (features and Viterbi in numpy).
 
@@ -92,8 +99,11 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
   stance heel moves at 2-3 m/s. The loader drops such a path (its feet never stop, `refine.inference`), so
   the file is read and scored as root-relative input; training copies whose depth creep is near 1 m/s are
   read the same way.
-- Root-relative drop jumps: without a global path (and with no vertical acceleration of the body) the drop
-  off the box reads as stance; one drop-jump trial exists.
+- Root-relative drop jumps: without a global path the model alone read the rebound's 0.4 s flight as stance
+  (opencap_s4_DJ1__rootrel 0.742 before the jump rule); the rule finds it. The step off the box has no push,
+  so no kink: it is left to the model. One drop-jump trial exists, and the rule's thresholds were chosen on
+  forceplate_noisy (with a 0.1 leg-length rise it also fired on a running trial and a squat's fast rise);
+  a running stride's flight, 1-3 cm up, is below what it can see in an estimate's noise.
 - Parkour truth counts a foot on the 1 m vault box as contact and has frames of quiet standing labelled
   "no contact" (sv04, start); in pull-ups and muscle-ups the body hangs still from a bar, which pose alone
   cannot tell from standing still and which no training clip shows. A learned feature for the height above

@@ -20,6 +20,7 @@ from ..errors import RefineError
 from ..io.atomic import write_text_atomic
 from ..motion import Motion
 from ..resources import model_file
+from .ballistic import BallisticPrior
 from .decode import viterbi
 from .features import FeatureConfig, contact_features, has_image
 from .ground_line import GroundLinePrior
@@ -74,19 +75,32 @@ class ContactModel:
                               f"(refine train-contacts) or reinstall refine")
         return np.stack([X[:, p] @ self.weights[keys[p]]["w"] for p in range(4)], axis=1)
 
-    def predict(self, motion: Motion, prior: GroundLinePrior | None = None) -> ContactSchedule:
-        """Labels decoded from the learned scores plus the fixed ``prior`` (default :class:`GroundLinePrior`: feet
-        far above a static camera's floor row are not on the floor; :mod:`refine.contacts.ground_line`)."""
-        offsets = (prior or GroundLinePrior()).offsets(motion)
+    def predict(self, motion: Motion, ground: GroundLinePrior | None = None,
+                ballistic: BallisticPrior | None = None) -> ContactSchedule:
+        """Labels decoded from the learned scores plus two fixed rules: ``ground`` (default
+        :class:`GroundLinePrior`: feet far above a static camera's floor row are not on the floor) and
+        ``ballistic`` (default :class:`BallisticPrior`: the flight of a jump that the first decoding's stances
+        cannot make, :mod:`refine.contacts.ballistic`; when it finds one, the scores are decoded again)."""
+        offsets = (ground or GroundLinePrior()).offsets(motion)
         u = self.scores(motion) + offsets
+        labels = self._decode(u, motion)
+        rules = [" + image floor-row rule"] if offsets.any() else []
+        flight = (ballistic or BallisticPrior()).offsets(motion, labels)
+        if flight.any():
+            u = u + flight
+            labels = self._decode(u, motion)
+            rules.append(" + jump-flight rule")
+        margin = 1.0 / (1.0 + np.exp(-np.clip(u, -30, 30)))
+        return ContactSchedule(labels, margin, f"learned model v{self.version} (structured, Viterbi){''.join(rules)}")
+
+    def _decode(self, u: np.ndarray, motion: Motion) -> np.ndarray:
+        """Viterbi labels (T, 4) of the scores ``u`` with this model's switching costs and minimum durations."""
         d_c, d_f = self.decode.frames(motion.fps)
         labels = np.empty(u.shape, dtype=bool)
         for p in range(4):
             wk = self.weights[motion_key(p, motion, self.weights)]
             labels[:, p] = viterbi(u[None, :, p], float(wk["p_on"]), float(wk["p_off"]), d_c, d_f)[0]
-        margin = 1.0 / (1.0 + np.exp(-np.clip(u, -30, 30)))
-        ruled = " + image floor-row rule" if offsets.any() else ""
-        return ContactSchedule(labels, margin, f"learned model v{self.version} (structured, Viterbi){ruled}")
+        return labels
 
     # ----------------------------------------------------------------------------------------------
     def to_json(self) -> str:

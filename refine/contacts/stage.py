@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from ..floor import estimate_floor
 from ..motion import Motion
+from .ballistic import BallisticPrior
 from .ground_line import GroundLinePrior
 from .model import ContactModel
 from .rule import rule_contacts
@@ -27,11 +28,15 @@ class ContactsConfig:
     model_path: a model file from ``refine train-contacts`` instead of the shipped one;
     ground_line_max: with a static camera's image keypoints (MediaPipe), the model's labels are turned off
     for foot points more than this many image leg lengths above the clip's floor row (a fixed rule on top of
-    the learned scores, :mod:`refine.contacts.ground_line`); None (``inf`` in a config file): off."""
+    the learned scores, :mod:`refine.contacts.ground_line`); None (``inf`` in a config file): off;
+    jump_flights: the flight of a jump that no stance could make (the COM over the feet decelerating at twice
+    gravity at take-off and landing, a parabola between) is flight whatever the model's scores say (a fixed
+    rule, not learned: :mod:`refine.contacts.ballistic`); False: off."""
 
     method: str = "model"
     model_path: str | None = None
     ground_line_max: float | None = 0.7
+    jump_flights: bool = True
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -50,7 +55,8 @@ def detect_contacts(motion: Motion, config: ContactsConfig | None = None) -> Con
     config = config or ContactsConfig()
     if config.method == "heuristic":
         return rule_contacts(motion, estimate_floor(motion))
-    return _model(config.model_path).predict(motion, GroundLinePrior(config.ground_line_max))
+    return _model(config.model_path).predict(motion, GroundLinePrior(config.ground_line_max),
+                                             BallisticPrior(enabled=config.jump_flights))
 
 
 def contacts_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
