@@ -46,18 +46,18 @@ def synthetic_walk(fps: float = 60.0, seconds: float = 4.0, speed: float = 1.2, 
     return Motion(np.stack([J[n] for n in CANONICAL_JOINTS], 1), CANONICAL_JOINTS, fps), contact
 
 
-def synthetic_jump(fps: float = 100.0, v0: float = 2.0, rest: float = 0.4, push: float = 0.15
+def synthetic_jump(fps: float = 100.0, v0: float = 2.5, rest: float = 0.4, push: float = 0.15
                    ) -> tuple[Motion, np.ndarray]:
-    """A vertical jump from a crouch with constant bone lengths: still, a push-off that extends the legs by
-    ``v0 push / 2`` at constant acceleration (the hips reach ``v0``), a free flight, a landing that mirrors the
-    push-off, still again. The flight starts at the body model's COM speed at take-off (the legs rise less than the
-    hips) and lasts twice that over g. Returns the motion and its flight frames (T,) bool (every foot point off the
-    floor)."""
+    """A vertical jump from a crouch with constant bone lengths: still; a push-off of ``push`` seconds that extends
+    the legs until the hips rise at ``v0`` while the body's COM already decelerates at g (the floor's push has
+    fallen to nothing at take-off, as a force plate shows it); a free flight; a landing that mirrors the push-off;
+    still again. The hips follow a cubic in time, so the COM's acceleration is continuous at take-off and
+    landing. Returns the motion and its flight frames (T,) bool (every foot point off the floor)."""
     from refine.body.pose import body_and_com
 
-    g, extension = 9.81, 0.5 * v0 * push
+    g = 9.81
 
-    def stance_pose(s: np.ndarray) -> np.ndarray:
+    def stance_pose(s: np.ndarray, extension: float) -> np.ndarray:
         T, half = len(s), 0.43  # thigh = shank = half
         J = {n: np.zeros((T, 3)) for n in CANONICAL_JOINTS}
         hip_z = 0.08 + 0.84 - extension + s
@@ -77,15 +77,23 @@ def synthetic_jump(fps: float = 100.0, v0: float = 2.0, rest: float = 0.4, push:
         J["head"] = J["neck"] + [0, 0, 0.22]
         return np.stack([J[n] for n in CANONICAL_JOINTS], 1)
 
-    ends = stance_pose(np.array([extension - 1e-3, extension]))
-    _, com = body_and_com(ends, CANONICAL_JOINTS, 1.0)
-    v_com = v0 * (com[1, 2] - com[0, 2]) / 1e-3  # the COM's speed when the hips move at v0
+    near_straight = stance_pose(np.array([0.0, 1e-3]), 1e-3)
+    _, com = body_and_com(near_straight, CANONICAL_JOINTS, 1.0)
+    k = (com[1, 2] - com[0, 2]) / 1e-3  # the COM's rise per hip rise near full extension
+    # hips s(tau) = c2 tau^2 + c3 tau^3: s'(push) = v0, k s''(push) = -g
+    c3 = -(g / k + v0 / push) / (3 * push)
+    c2 = (v0 - 3 * c3 * push**2) / (2 * push)
+    extension = c2 * push**2 + c3 * push**3
+    v_com = k * v0
     flight_s = 2 * v_com / g
     t = np.arange(int((2 * rest + 2 * push + flight_s) * fps)) / fps
     tau_up, tau_air, tau_down = t - rest, t - rest - push, t - rest - push - flight_s
-    landing = extension - v0 * tau_down + v0 * tau_down**2 / (2 * push)
+
+    def hips(tau: np.ndarray) -> np.ndarray:
+        return c2 * tau**2 + c3 * tau**3
+
     s = np.select([tau_up < 0, tau_air < 0, tau_down < 0, tau_down < push],
-                  [0.0, v0 * tau_up**2 / (2 * push), extension, landing], 0.0)
+                  [0.0, hips(tau_up), extension, hips(push - tau_down)], 0.0)
     lift = np.where((tau_air >= 0) & (tau_down < 0), v_com * tau_air - g * tau_air**2 / 2, 0.0)
-    joints = stance_pose(s) + lift[:, None, None] * np.array([0, 0, 1.0])
+    joints = stance_pose(s, extension) + lift[:, None, None] * np.array([0, 0, 1.0])
     return Motion(joints, CANONICAL_JOINTS, fps), lift > 0

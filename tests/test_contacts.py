@@ -176,12 +176,14 @@ def _root_relative(motion):
     return motion.with_joints(motion.joints - motion["pelvis"][:, None], root_relative=True)
 
 
-def test_a_jumps_flight_is_found_from_the_pose_alone():
+@pytest.mark.parametrize("fps", [30.0, 60.0, 100.0])
+def test_a_jumps_flight_is_found_from_the_pose_alone(fps):
     """Root-relative, a jump's flight looks like standing still (the feet keep their place under the pelvis), and
     the model labels all of it contact; the COM over the feet decelerating at twice g at take-off and landing, with
     a parabola between them that matches the take-off speed, finds it within 3 frames, and the labels there turn
-    to flight. The take-off at the hips' 2.5 m/s (the body model's COM: 2.0 m/s, flight 0.41 s)."""
-    jump, flight = synthetic_jump(v0=2.5)
+    to flight. The take-off at the hips' 2.5 m/s (the body model's COM: 2.0 m/s, flight 0.41 s). At 25 fps only a
+    higher jump is found (the hips at 3 m/s)."""
+    jump, flight = synthetic_jump(fps=fps, v0=2.5)
     rel = _root_relative(jump)
     frames = np.flatnonzero(flight)
     found = BallisticPrior().jumps(rel, np.ones((rel.n_frames, 4), bool))

@@ -67,7 +67,9 @@ class BallisticPrior:
     foot-level F1, its world and cam files 0.903 -> 0.986 and 0.915 -> 0.980; the other 21 files unchanged
     (no jump found). With the shipped model, a 0.1 leg-length rise also fired on a run (root-relative 0.924 ->
     0.911) and, with a 1.5 g kink, on a squat's fast rise (world 0.999 -> 0.990); 1.5 g at 0.15 leg lengths
-    found the same jumps as 2 g."""
+    found the same jumps as 2 g. The rate matters through the 8 Hz smoothing: on the synthetic jump of the tests
+    (the floor's push falls to nothing at take-off) a 0.41 s flight is found from 30 fps up, a 0.35 s one from
+    50 fps, and at 25 fps only a 0.5 s one."""
 
     enabled: bool = True
     kink_g: float = 2.0

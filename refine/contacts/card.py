@@ -103,7 +103,9 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
   (opencap_s4_DJ1__rootrel 0.742 before the jump rule); the rule finds it. The step off the box has no push,
   so no kink: it is left to the model. One drop-jump trial exists, and the rule's thresholds were chosen on
   forceplate_noisy (with a 0.1 leg-length rise it also fired on a running trial and a squat's fast rise);
-  a running stride's flight, 1-3 cm up, is below what it can see in an estimate's noise.
+  a running stride's flight, 1-3 cm up, is below what it can see in an estimate's noise. Through the 8 Hz
+  smoothing it needs the rate: on a synthetic jump a 0.41 s flight is found from 30 fps up, a 0.35 s one from
+  50 fps, at 25 fps (MediaPipe's parkour clips) only a 0.5 s one.
 - Parkour truth counts a foot on the 1 m vault box as contact and has frames of quiet standing labelled
   "no contact" (sv04, start); in pull-ups and muscle-ups the body hangs still from a bar, which pose alone
   cannot tell from standing still and which no training clip shows. A learned feature for the height above
