@@ -27,6 +27,7 @@ has no push and no kink) and nowhere on the walks, runs and squats; see :class:`
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ from ..signal import lowpass
 from ..skeletons import CONTACT_POINTS
 from .features import GRAVITY, leg_length
 
+log = logging.getLogger(__name__)
 CUTOFF_HZ = 8.0  # the contact features' smoothing
 
 
@@ -148,4 +150,7 @@ class BallisticPrior:
         out = np.zeros((motion.n_frames, len(CONTACT_POINTS)))
         for jump in self.jumps(motion, labels):
             out[jump.first:jump.last + 1] = -self.penalty
+            log.info("jump found: flight %.2f-%.2f s (take-off at %.1f m/s, %.2f leg lengths up): its contact labels "
+                     "are decoded again without stance there", jump.first / motion.fps, (jump.last + 1) / motion.fps,
+                     jump.v0, jump.rise)
         return out
