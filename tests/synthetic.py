@@ -28,8 +28,6 @@ def synthetic_walk(fps: float = 60.0, seconds: float = 4.0, speed: float = 1.2, 
         ankle_x = base - phase0 * stride
         lift = np.where(stance, 0.0, 0.10 * np.sin(np.pi * s))
         J[f"{side}_ankle"] = np.stack([ankle_x, np.full(T, y), 0.08 + lift], 1)
-        J[f"{side}_heel"] = J[f"{side}_ankle"] + [-0.06, 0, -0.05]
-        J[f"{side}_toe"] = J[f"{side}_ankle"] + [0.14, 0, -0.06]
     pelvis_x = speed * t - 0.25 * stride
     for side, y in (("l", 0.09), ("r", -0.09)):
         hip = np.stack([pelvis_x, np.full(T, y), np.full(T, 0.92) + 0.02 * np.cos(4 * np.pi * t / cycle)], 1)
@@ -37,13 +35,22 @@ def synthetic_walk(fps: float = 60.0, seconds: float = 4.0, speed: float = 1.2, 
         a = J[f"{side}_ankle"]
         mid = 0.5 * (hip + a)
         J[f"{side}_knee"] = mid + [0.05, 0, 0]
-        J[f"{side}_shoulder"] = hip + [0.0, 0.08 if side == "l" else -0.08, 0.5]
+    return Motion(_completed(J), CANONICAL_JOINTS, fps), contact
+
+
+def _completed(J: dict[str, np.ndarray]) -> np.ndarray:
+    """(T, J, 3) in canonical order from ankles, knees and hips: heels and toes fixed to the ankles, a rigid
+    upper body on the hips (arms hanging, neck and head above the pelvis)."""
+    for side in "lr":
+        J[f"{side}_heel"] = J[f"{side}_ankle"] + [-0.06, 0, -0.05]
+        J[f"{side}_toe"] = J[f"{side}_ankle"] + [0.14, 0, -0.06]
+        J[f"{side}_shoulder"] = J[f"{side}_hip"] + [0.0, 0.08 if side == "l" else -0.08, 0.5]
         J[f"{side}_elbow"] = J[f"{side}_shoulder"] + [0, 0, -0.28]
         J[f"{side}_wrist"] = J[f"{side}_elbow"] + [0.05, 0, -0.25]
     J["pelvis"] = 0.5 * (J["l_hip"] + J["r_hip"])
     J["neck"] = J["pelvis"] + [0, 0, 0.55]
     J["head"] = J["neck"] + [0, 0, 0.22]
-    return Motion(np.stack([J[n] for n in CANONICAL_JOINTS], 1), CANONICAL_JOINTS, fps), contact
+    return np.stack([J[n] for n in CANONICAL_JOINTS], 1)
 
 
 def synthetic_jump(fps: float = 100.0, v0: float = 2.5, rest: float = 0.4, push: float = 0.15
@@ -63,19 +70,11 @@ def synthetic_jump(fps: float = 100.0, v0: float = 2.5, rest: float = 0.4, push:
         hip_z = 0.08 + 0.84 - extension + s
         for side, y in (("l", 0.1), ("r", -0.1)):
             ankle = np.stack([np.zeros(T), np.full(T, y), np.full(T, 0.08)], 1)
-            J[f"{side}_ankle"] = ankle
-            J[f"{side}_heel"], J[f"{side}_toe"] = ankle + [-0.06, 0, -0.05], ankle + [0.14, 0, -0.06]
             hip = np.stack([np.zeros(T), np.full(T, 0.9 * y), hip_z], 1)
-            J[f"{side}_hip"] = hip
             forward = np.sqrt(half**2 - ((hip_z - 0.08) / 2) ** 2)
+            J[f"{side}_ankle"], J[f"{side}_hip"] = ankle, hip
             J[f"{side}_knee"] = 0.5 * (hip + ankle) + forward[:, None] * [1.0, 0, 0]
-            J[f"{side}_shoulder"] = hip + [0.0, 0.08 if side == "l" else -0.08, 0.5]
-            J[f"{side}_elbow"] = J[f"{side}_shoulder"] + [0, 0, -0.28]
-            J[f"{side}_wrist"] = J[f"{side}_elbow"] + [0.05, 0, -0.25]
-        J["pelvis"] = 0.5 * (J["l_hip"] + J["r_hip"])
-        J["neck"] = J["pelvis"] + [0, 0, 0.55]
-        J["head"] = J["neck"] + [0, 0, 0.22]
-        return np.stack([J[n] for n in CANONICAL_JOINTS], 1)
+        return _completed(J)
 
     near_straight = stance_pose(np.array([0.0, 1e-3]), 1e-3)
     _, com = body_and_com(near_straight, CANONICAL_JOINTS, 1.0)
