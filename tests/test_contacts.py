@@ -194,6 +194,9 @@ def test_a_jumps_flight_is_found_from_the_pose_alone(fps):
     off = detect_contacts(rel, ContactsConfig(jump_flights=False)).labels.any(axis=1)
     assert off[flight].all()  # the model alone: stance throughout
     assert on[flight].sum() <= 4 and on[~flight].all()
+    for end in range(frames[-1] - 3, frames[-1] + 5):  # a clip that ends in the flight or at the landing
+        cut = Motion(rel.joints[:end], rel.joint_names, fps, root_relative=True)
+        assert all(j.last < end for j in BallisticPrior().jumps(cut, np.ones((end, 4), bool)))
 
 
 @pytest.mark.parametrize("root_relative", [False, True])

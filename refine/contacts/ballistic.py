@@ -127,7 +127,7 @@ class BallisticPrior:
         if v_seen <= 0:
             return None
         best = None
-        for t1 in range(t0 + min_flight, min(T - 1, t0 + round(3 * v_seen / GRAVITY * fps)) + 1):
+        for t1 in range(t0 + min_flight, min(T - 2, t0 + round(3 * v_seen / GRAVITY * fps)) + 1):  # a[t1 + 1] exists
             if a[t1] >= kink or a[t1] > a[t1 - 1] or a[t1] > a[t1 + 1]:
                 continue
             tau = (t1 - t0) / fps
