@@ -37,10 +37,10 @@ from ..body.pose import body_and_com
 from ..motion import Motion
 from ..signal import lowpass
 from ..skeletons import CONTACT_POINTS
-from .features import GRAVITY, leg_length
+from .features import GRAVITY, FeatureConfig, leg_length
 
 log = logging.getLogger(__name__)
-CUTOFF_HZ = 8.0  # the contact features' smoothing
+CUTOFF_HZ = FeatureConfig.cutoff_hz  # smoothed as the contact features are
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,9 @@ class BallisticPrior:
     """Flights of jumps found from the COM over the feet (module docstring); ``enabled`` False: off.
 
     kink_g: how much faster than g H must decelerate at a kink (in g; 2: twice gravity);
-    min_stance_s: the decoded stance the take-off comes out of; window_s: how far the kink and the speed before
-    it are looked for; speed_tolerance: relative mismatch allowed between the parabola's v0 and the speed seen;
+    min_stance_s: the decoded stance the take-off comes out of; min_flight_s: the shortest flight looked for;
+    window_s: how far the kink and the speed before it are looked for; speed_tolerance: relative mismatch
+    allowed between the parabola's v0 and the speed seen;
     min_rise, edge: leg lengths (see module docstring); penalty: score units off every point's contact score.
 
     On forceplate_noisy (leave-one-trial-out models) the drop jump's root-relative file 0.742 -> 0.909
@@ -76,18 +77,21 @@ class BallisticPrior:
     enabled: bool = True
     kink_g: float = 2.0
     min_stance_s: float = 0.1
+    min_flight_s: float = 0.06
     window_s: float = 0.1
     speed_tolerance: float = 0.3
     min_rise: float = 0.15
     edge: float = 0.015
     penalty: float = 30.0
 
-    def jumps(self, motion: Motion, labels: np.ndarray) -> list[Jump]:
-        """The jumps in ``motion`` given first-pass contact ``labels`` (T, 4)."""
+    def jumps(self, motion: Motion, labels: np.ndarray, com: np.ndarray | None = None) -> list[Jump]:
+        """The jumps in ``motion`` given first-pass contact ``labels`` (T, 4); ``com`` (T, 3): the body model's COM
+        of its joints where the caller has it (built here otherwise)."""
         if not self.enabled or motion.n_frames < 5:
             return []
         fps, T = motion.fps, motion.n_frames
-        _, com = body_and_com(motion.joints, motion.joint_names, mass=1.0)
+        if com is None:
+            _, com = body_and_com(motion.joints, motion.joint_names, mass=1.0)
         c_z = lowpass(com, fps, CUTOFF_HZ)[:, 2]
         feet = lowpass(motion.select(CONTACT_POINTS), fps, CUTOFF_HZ)[..., 2]
         lowest = np.argmin(feet, axis=1)
@@ -99,8 +103,8 @@ class BallisticPrior:
         kink = -self.kink_g * GRAVITY
         L = leg_length(motion)
         stance = labels.any(axis=1)
-        w, min_stance, min_flight = max(1, round(self.window_s * fps)), round(self.min_stance_s * fps), max(
-            2, round(0.06 * fps))
+        w, min_stance = max(1, round(self.window_s * fps)), round(self.min_stance_s * fps)
+        min_flight = max(2, round(self.min_flight_s * fps))
         found, run, t = [], 0, 1
         while t < T - 1:
             run = run + 1 if stance[t] else 0
@@ -145,10 +149,10 @@ class BallisticPrior:
         flight = np.flatnonzero(above > self.edge) + t0
         return Jump(t0, t1, int(flight[0]), int(flight[-1]), float(v0), float(above.max()))
 
-    def offsets(self, motion: Motion, labels: np.ndarray) -> np.ndarray:
+    def offsets(self, motion: Motion, labels: np.ndarray, com: np.ndarray | None = None) -> np.ndarray:
         """(T, 4) to add to the contact scores: -penalty on the flight frames of every jump found, else 0."""
         out = np.zeros((motion.n_frames, len(CONTACT_POINTS)))
-        for jump in self.jumps(motion, labels):
+        for jump in self.jumps(motion, labels, com):
             out[jump.first:jump.last + 1] = -self.penalty
             log.info("jump found: flight %.2f-%.2f s (take-off at %.1f m/s, %.2f leg lengths up): its contact labels "
                      "are decoded again without stance there", jump.first / motion.fps, (jump.last + 1) / motion.fps,

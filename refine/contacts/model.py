@@ -76,16 +76,17 @@ class ContactModel:
         return np.stack([X[:, p] @ self.weights[keys[p]]["w"] for p in range(4)], axis=1)
 
     def predict(self, motion: Motion, ground: GroundLinePrior | None = None,
-                ballistic: BallisticPrior | None = None) -> ContactSchedule:
+                ballistic: BallisticPrior | None = None, com: np.ndarray | None = None) -> ContactSchedule:
         """Labels decoded from the learned scores plus two fixed rules: ``ground`` (default
         :class:`GroundLinePrior`: feet far above a static camera's floor row are not on the floor) and
         ``ballistic`` (default :class:`BallisticPrior`: the flight of a jump that the first decoding's stances
-        cannot make, :mod:`refine.contacts.ballistic`; when it finds one, the scores are decoded again)."""
+        cannot make, :mod:`refine.contacts.ballistic`; when it finds one, the scores are decoded again). ``com``:
+        the body model's COM of the motion's joints, if the caller has it."""
         offsets = (ground or GroundLinePrior()).offsets(motion)
         u = self.scores(motion) + offsets
         labels = self._decode(u, motion)
         rules = [" + image floor-row rule"] if offsets.any() else []
-        flight = (ballistic or BallisticPrior()).offsets(motion, labels)
+        flight = (ballistic or BallisticPrior()).offsets(motion, labels, com)
         if flight.any():
             u = u + flight
             labels = self._decode(u, motion)

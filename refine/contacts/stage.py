@@ -16,6 +16,8 @@ from .rule import rule_contacts
 from .schedule import ContactSchedule
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from ..config import RunConfig
     from ..pipeline import StageOutput
 
@@ -50,18 +52,20 @@ def _model(path: str | None) -> ContactModel:
     return ContactModel.load(path)
 
 
-def detect_contacts(motion: Motion, config: ContactsConfig | None = None) -> ContactSchedule:
-    """Contact labels (T, 4) for l_heel, l_toe, r_heel, r_toe, with per-frame probabilities and phases."""
+def detect_contacts(motion: Motion, config: ContactsConfig | None = None, com: np.ndarray | None = None
+                    ) -> ContactSchedule:
+    """Contact labels (T, 4) for l_heel, l_toe, r_heel, r_toe, with per-frame probabilities and phases; ``com``
+    (T, 3): the body model's COM of the motion's joints, which the jump-flight rule reads (built there if None)."""
     config = config or ContactsConfig()
     if config.method == "heuristic":
         return rule_contacts(motion, estimate_floor(motion))
     return _model(config.model_path).predict(motion, GroundLinePrior(config.ground_line_max),
-                                             BallisticPrior(enabled=config.jump_flights))
+                                             BallisticPrior(enabled=config.jump_flights), com)
 
 
 def contacts_stage(prev: StageOutput, config: RunConfig) -> StageOutput:
     """New labels, nothing else: the motion and its provisional floor pass on unchanged (the kinematic
     stage fits the floor), so this stage's metrics differ from the input's only through the labels."""
-    schedule = detect_contacts(prev.motion, config.contacts)
+    schedule = detect_contacts(prev.motion, config.contacts, prev.com)  # the input stage's COM of these joints
     return dataclasses.replace(prev, name="contacts", contacts=schedule,
                                solver={"method": config.contacts.method, "labels": schedule.source})
