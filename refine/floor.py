@@ -83,8 +83,8 @@ def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, hu
     In the principal axes (u, v) of the points' horizontal spread the model is z = a u + b v + c;
     a slope is only fitted along an axis whose 5-95 % extent reaches ``min_extent_m``: across a
     walk (feet 0.2 m apart) the tilt would fit left/right marker height differences, not the floor.
-    When they span one axis only (a walk), the slope across it is that of the plane normal to ``prior_up``
-    (clipped to ``PRIOR_MAX_TILT_DEG``; level without one): across a walk the feet cannot show the tilt.
+    Along an axis they do not span (across a walk; both where the feet stay in place), the slope is that of the
+    plane normal to ``prior_up`` (clipped to ``PRIOR_MAX_TILT_DEG``; level without one): the feet cannot show it.
     With ``groups`` (N,) of labels 0..K-1, parallel planes: one slope, one offset c_k per group; the point
     returned is on group 0's plane. The offsets absorb the differences between groups, so a slope is then
     fitted only along an axis that one group alone spans by ``min_extent_m`` (a foot standing on a box is
@@ -98,7 +98,7 @@ def fit_plane(points: np.ndarray, min_extent_m: float = 0.5, iters: int = 20, hu
                      for k in range(groups.max() + 1)], axis=0)
     fitted = extent >= min_extent_m
     slopes = np.zeros(2)
-    if prior_up is not None and fitted.sum() == 1:
+    if prior_up is not None and not fitted.all():
         limit = np.tan(np.radians(PRIOR_MAX_TILT_DEG))
         slopes[~fitted] = np.clip(axes[~fitted] @ (-prior_up[:2] / prior_up[2]), -limit, limit)  # dz/d(across)
     z = points[:, 2] - uv @ slopes
@@ -154,16 +154,21 @@ def statics_up(com: np.ndarray, points: np.ndarray, labels: np.ndarray, min_sing
     """Gravity's up as statics see it over a whole motion: the COM stands above its support on average.
 
     u = mean(c_t over frames with a foot down) - mean over the feet of each foot's mean heel-toe midpoint while
-    down (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised: over a walk the feet
-    share the load, so the centre of pressure averages to the middle between them. On ../shared/data/forceplate
-    walks and runs u is within 0.8 degrees of +Z across the walk (0.9-1.0 on two noisy ones); along it the
-    heel-to-toe roll biases it by up to 7 degrees, so only the part across is for use. Level (+Z) unless the
-    motion steps, each foot alone down in at least ``min_single`` of the frames (walks and runs: 0.31-0.45 on
-    ../shared/data; a drop jump 0.00-0.03, where the root-relative one's u was 1.9 degrees off across)."""
+    down (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised. Two motions show it:
+    - one that steps, each foot alone down in at least ``min_single`` of the frames (walks and runs: 0.31-0.45 on
+      ../shared/data): the feet share the load, so the centre of pressure averages to the middle between them. On
+      ../shared/data/forceplate walks and runs u is within 0.8 degrees of +Z across the walk (0.9-1.0 on two noisy
+      ones); along it the heel-to-toe roll biases it by up to 7 degrees, so only the part across is for use;
+    - one that never leaves the floor (a squat, a lift, standing): m c'' = f + m g and the moment balance about the
+      COM put the COM over the centre of pressure on average over a bounded motion, (1/T) sum (c - cop) ~ 0 along
+      the floor; on the clean squat (13.5 s) u is 0.96 degrees from +Z (the pressure's mean is not quite the
+      heel-toe midpoints' mean).
+    Level (+Z) otherwise: a drop jump (each foot alone down in 0.00-0.03 of the frames, flights between) put u 1.9
+    degrees off across on its root-relative copy and 4-5 degrees off in full."""
     mid = 0.5 * (points[:, 0::2] + points[:, 1::2])  # (T, 2, 3): heel-toe midpoints of the left and right foot
     down = np.stack([labels[:, :2].any(axis=1), labels[:, 2:].any(axis=1)], axis=1)  # (T, 2)
     alone = down & (down.sum(axis=1) == 1)[:, None]
-    if alone.mean(axis=0).min() < min_single:
+    if alone.mean(axis=0).min() < min_single and not down.any(axis=1).all():
         return np.array([0.0, 0.0, 1.0])
     support = 0.5 * (mid[down[:, 0], 0].mean(axis=0) + mid[down[:, 1], 1].mean(axis=0))
     u = com[down.any(axis=1)].mean(axis=0) - support

@@ -233,9 +233,10 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
     disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
-    # across a walk, where the feet cannot show the floor's tilt, an estimate's floor is level under the gravity
-    # its statics show (a world-frame estimate's up is off by a few degrees); a precise input keeps its own up (a
-    # capture floor is level). Any mass will do: the total does not move the COM.
+    # where the feet cannot show the floor's tilt (across a walk; both ways under feet that stay in place), an
+    # estimate's floor is level under the gravity its statics show (a world-frame estimate's up is off by a few
+    # degrees); a precise input keeps its own up (a capture floor is level). Any mass will do: the total does not
+    # move the COM.
     up = None if precise else statics_up(body_and_com(x, motion.joint_names, 70.0)[1], x[:, FOOT], labels)
     floor = _floor_from(x, labels, up)
     reports = [rep1]
