@@ -178,6 +178,24 @@ def test_a_camera_frame_input_keeps_its_bearings_and_its_depth_is_left_loose():
         assert metrics[True][key] <= 2.0
 
 
+def test_along_its_rays_a_camera_frame_input_follows_its_planted_feet_not_its_drifting_depth():
+    """The sample walk in camera coordinates without keypoints, its depth drifting 20 cm (std) along the rays: held
+    by its bearings across them and by its heights, its path along them is the planted feet's, and the drift goes
+    (measured: input 191 mm, 95 with the absolute term at its world-frame weight, 50 without it)."""
+    clean = refine.load(SAMPLES / "walk_truth.npz")
+    truth = load_truth(SAMPLES / "walk_truth.npz")
+    raw = to_raw(add_monocular_noise(clean, "cam", 1, NoiseConfig(drift_sigma_m=0.2)))
+    motion = motion_from_raw(dataclasses.replace(raw, extras={}))
+    contacts = refine.detect_contacts(motion)
+    error = {}
+    for weight in (KinematicsConfig().absolute_weight_bearings, KinematicsConfig().absolute_weight):
+        fit = refine.fit_kinematics(motion, contacts, KinematicsConfig(absolute_weight_bearings=weight))
+        assert fit.report["image"]["bearings"] and fit.report["input_precision"] == "estimated"
+        com = body_and_com(fit.motion.joints, fit.motion.joint_names, 70.0, "male")[1]
+        error[weight] = compute_metrics(fit.motion, fit.floor, fit.contacts, com, 70.0, None, truth)["w_mpjpe_mm"]
+    assert error[KinematicsConfig().absolute_weight_bearings] < 0.7 * error[KinematicsConfig().absolute_weight]
+
+
 def test_bearings_are_taken_from_camera_frame_input_only():
     clean = refine.load(SAMPLES / "walk_truth.npz")
     frames = {f: motion_from_raw(to_raw(add_monocular_noise(clean, f, 4))) for f in ("world", "cam", "rootrel")}

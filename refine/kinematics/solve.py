@@ -5,8 +5,10 @@ the joint positions are linear in the root and the unit directions, x_t = lever 
 a scale in its own units (:class:`KinematicsConfig`):
 
     shape     c_tj ((x_tj - x_t,pelvis) - (y_tj - y_t,pelvis)) / sigma_data    Huber-weighted (IRLS), confidence c
-    place     absolute_weight c_tj (x_tj - y_tj) / sigma_data   (not for root-relative input: its path is free)
-    height    height_weight c_tj n . (x_tj - y_tj) / sigma_data   (likewise; n the floor's normal, +Z before it)
+    place     absolute_weight c_tj (x_tj - y_tj) / sigma_data   (not for root-relative input: its path is free; nor for
+                                                              camera-frame input held to its bearings)
+    height    height_weight c_tj n . (x_tj - y_tj) / sigma_data   (not for root-relative input; n the floor's normal, +Z
+                                                              before it)
     smooth    (x_t+1,j - 2 x_tj + x_t-1,j) fps^2 / a_sigma,   a_sigma = sigma_data (2 pi f_c)^2
     planted   horizontal (x_t+1,p - x_tp) fps / v_sigma       for a point in contact at t and t+1
               (x landing_weight when in contact at only one of them: feet land and leave slowly;
@@ -87,6 +89,11 @@ class KinematicsConfig:
     absolute_weight: float = 0.1  # absolute positions beside the shape: the planted feet carry the path
     absolute_weight_precise: float = 1.0  # on precise input (below) as firm as the shape: its path is as exact as its
     # joints, and the planted feet would bend it (clean mocap's path drifted 3 cm along the walk, W-MPJPE 25 mm)
+    absolute_weight_bearings: float = 0.0  # on a camera-frame estimate held to its own bearings (``bearings``): they
+    # hold it across the camera's rays (3 cm), the heights up and down, and along the rays, where its depth drifts,
+    # the planted feet carry its path (noisy camera-frame trials: W-MPJPE 0.736 -> 0.716 of the input's). Not with
+    # image keypoints: their perspective puts the depth at the body's image size, which a bone-length scale error
+    # misplaces (the sample walk's keypoints of its clean joints: 43.0 -> 68.8 mm without the absolute term)
     precise_noise_m: float = 0.005  # a first pass leaving a vertical residual under this: precise input (mocap)
     height_weight: float = 1.0  # heights on top, as firm as the shape: the vertical path carries the body's
     # vertical acceleration (what the forces are made of) and drifts less than the horizontal one
@@ -129,7 +136,8 @@ class KinematicsConfig:
 
     def __post_init__(self) -> None:
         """A scale of 0 or below would divide by zero: say which (a weight may be 0: that term off)."""
-        check_numbers(self, "kinematics", ("absolute_weight", "absolute_weight_precise", "height_weight",
+        check_numbers(self, "kinematics", ("absolute_weight", "absolute_weight_precise", "absolute_weight_bearings",
+                                           "height_weight",
                                            "landing_weight", "flight_landing_weight", "image_depth_solves",
                                            "irls_rounds", "overlap_s"))
 
