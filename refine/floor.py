@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .motion import Motion
+from .signal import lowpass
 from .skeletons import CONTACT_POINTS
 
 LEVEL_TOLERANCE_M = 0.05  # a point this far below a level may still stand on it (noise, a sinking fit)
@@ -150,25 +151,30 @@ def fit_floor(points: np.ndarray, max_tilt_deg: float = 5.0, gap_m: float = 0.10
     return normal, point, levels
 
 
-def statics_up(com: np.ndarray, points: np.ndarray, labels: np.ndarray, min_single: float = 0.1) -> np.ndarray:
-    """Gravity's up as statics see it over a whole motion: the COM stands above its support on average.
+def statics_up(com: np.ndarray, points: np.ndarray, labels: np.ndarray, fps: float, min_single: float = 0.1,
+               quiet_speed_mps: float = 0.1, min_quiet_s: float = 0.2) -> np.ndarray:
+    """Gravity's up as statics see it: the COM stands above its support.
 
-    u = mean(c_t over frames with a foot down) - mean over the feet of each foot's mean heel-toe midpoint while
-    down (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised. Two motions show it:
-    - one that steps, each foot alone down in at least ``min_single`` of the frames (walks and runs: 0.31-0.45 on
-      ../shared/data): the feet share the load, so the centre of pressure averages to the middle between them. On
-      ../shared/data/forceplate walks and runs u is within 0.8 degrees of +Z across the walk (0.9-1.0 on two noisy
-      ones); along it the heel-to-toe roll biases it by up to 7 degrees, so only the part across is for use;
-    - one that never leaves the floor (a squat, a lift, standing): m c'' = f + m g and the moment balance about the
-      COM put the COM over the centre of pressure on average over a bounded motion, (1/T) sum (c - cop) ~ 0 along
-      the floor; on the clean squat (13.5 s) u is 0.96 degrees from +Z (the pressure's mean is not quite the
-      heel-toe midpoints' mean).
-    Level (+Z) otherwise: a drop jump (each foot alone down in 0.00-0.03 of the frames, flights between) put u 1.9
-    degrees off across on its root-relative copy and 4-5 degrees off in full."""
+    u = mean(c_t) - mean over the feet of each foot's mean heel-toe midpoint, over frames with a foot down
+    (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised. Two kinds of frames show it:
+    - quiet double stance, both feet down and the COM (low-passed at 2 Hz) slower than ``quiet_speed_mps``, for at
+      least ``min_quiet_s`` in all: static equilibrium puts the COM over the centre of pressure, between the feet
+      (clean squat 0.96 degrees from +Z over all its frames; its noisy copies' quiet frames 0.8-1.1 after the
+      kinematic fit, the drop jump's, standing before and after, 1.1 on its world-frame copy);
+    - else a motion that steps, each foot alone down in at least ``min_single`` of the frames (walks and runs:
+      0.31-0.45 on ../shared/data), over all its supported frames: the feet share the load, so the centre of
+      pressure averages to the middle between them. On ../shared/data/forceplate walks and runs u is within 0.8
+      degrees of +Z across the walk (0.9-1.0 on two noisy ones); along it the heel-to-toe roll biases it by up to
+      7 degrees, so only the part across is for use.
+    Level (+Z) otherwise."""
     mid = 0.5 * (points[:, 0::2] + points[:, 1::2])  # (T, 2, 3): heel-toe midpoints of the left and right foot
     down = np.stack([labels[:, :2].any(axis=1), labels[:, 2:].any(axis=1)], axis=1)  # (T, 2)
+    speed = np.linalg.norm(np.gradient(lowpass(com, fps, 2.0), axis=0), axis=1) * fps
+    quiet = down.all(axis=1) & (speed < quiet_speed_mps)
     alone = down & (down.sum(axis=1) == 1)[:, None]
-    if alone.mean(axis=0).min() < min_single and not down.any(axis=1).all():
+    if quiet.sum() >= max(min_quiet_s * fps, 3):
+        down = down & quiet[:, None]
+    elif alone.mean(axis=0).min() < min_single:
         return np.array([0.0, 0.0, 1.0])
     support = 0.5 * (mid[down[:, 0], 0].mean(axis=0) + mid[down[:, 1], 1].mean(axis=0))
     u = com[down.any(axis=1)].mean(axis=0) - support

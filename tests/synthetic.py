@@ -99,26 +99,27 @@ def synthetic_jump(fps: float = 100.0, v0: float = 2.5, rest: float = 0.4, push:
 
 
 def synthetic_squat(fps: float = 60.0, seconds: float = 6.0, depth: float = 0.3, period: float = 2.0) -> Motion:
-    """Squats with the feet in place: the hips go down by ``depth`` and up again every ``period`` seconds,
-    straight down, the knees forward (thigh = shank). The feet stand where the body-model COM's mean over the
-    motion lies above the mean of their heel-toe midpoints, as a floor's statics put it."""
+    """Squats with the feet in place, as a balanced squatter does them: the hips go down by ``depth`` and up again
+    every ``period`` seconds and back as far as keeps the body-model COM above the middle of the feet (heel-toe
+    midpoints) in every frame; the knees forward (thigh = shank)."""
     from refine.body.pose import body_and_com
 
     t = np.arange(int(seconds * fps)) / fps
     T, half = len(t), 0.43
     hip_z = 0.92 - depth * 0.5 * (1 - np.cos(2 * np.pi * t / period))
-    ankle_x = 0.0
-    for _ in range(4):  # the feet under the COM: it moves little with them (the knees)
+    hip_x = np.zeros(T)
+    for _ in range(6):  # the hips back until the COM stands over the feet: it moves with them, a little less
         J = {n: np.zeros((T, 3)) for n in CANONICAL_JOINTS}
         for side, y in (("l", 0.1), ("r", -0.1)):
-            ankle = np.stack([np.full(T, ankle_x), np.full(T, y), np.full(T, 0.08)], 1)
-            hip = np.stack([np.zeros(T), np.full(T, 0.9 * y), hip_z], 1)
+            ankle = np.stack([np.zeros(T), np.full(T, y), np.full(T, 0.08)], 1)
+            hip = np.stack([hip_x, np.full(T, 0.9 * y), hip_z], 1)
             reach = np.linalg.norm(hip - ankle, axis=1)
             forward = np.sqrt(np.maximum(half**2 - (reach / 2) ** 2, 0.0))
+            knee_dir = np.stack([hip_z - 0.08, np.zeros(T), -hip_x], 1) / reach[:, None]  # normal to the leg, forward
             J[f"{side}_ankle"], J[f"{side}_hip"] = ankle, hip
-            J[f"{side}_knee"] = 0.5 * (hip + ankle) + forward[:, None] * [1.0, 0, 0]
+            J[f"{side}_knee"] = 0.5 * (hip + ankle) + forward[:, None] * knee_dir
         joints = _completed(J)
         _, com = body_and_com(joints, CANONICAL_JOINTS, 1.0)
         mid = 0.5 * (joints[:, CANONICAL_JOINTS.index("l_heel")] + joints[:, CANONICAL_JOINTS.index("l_toe")])
-        ankle_x += com[:, 0].mean() - mid[:, 0].mean()
+        hip_x -= 1.5 * (com[:, 0] - mid[:, 0])
     return Motion(joints, CANONICAL_JOINTS, fps)

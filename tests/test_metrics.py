@@ -186,20 +186,21 @@ def test_statics_put_gravity_across_a_walk_under_the_com():
     R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
     walk = clean.with_joints(clean.joints @ R.T)
     labels = split_heel_toe(walk, feet)
-    up = statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), labels)
+    up = statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), labels,
+                    walk.fps)
     true_up = R @ [0.0, 0.0, 1.0]
     across = lambda n: np.degrees(np.arctan2(n[1], n[2]))  # noqa: E731
     assert across(up) == pytest.approx(across(true_up), abs=0.1)
     both = labels | labels[:, [2, 3, 0, 1]]  # no steps (both feet down whenever one is) and flights: level
     both[::20] = False
-    assert statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), both
-                      ) @ [0, 0, 1] == 1.0
+    assert statics_up(body_and_com(walk.joints, walk.joint_names, 70.0)[1], walk.select(CONTACT_POINTS), both,
+                      walk.fps) @ [0, 0, 1] == 1.0
 
 
-def test_statics_put_gravity_over_feet_that_never_leave_the_floor():
-    """Squats turned 2.5 degrees about one floor axis and 1.5 about the other, the feet in place: the COM averaged
-    over them stands above the feet along the turned up (both ways), and the floor under the feet, which span
-    neither axis, takes that tilt from it."""
+def test_statics_put_gravity_over_the_feet_where_the_body_stands_quietly():
+    """Squats, the COM over the middle of the feet throughout, turned 2.5 degrees about one floor axis and 1.5 about
+    the other: their slow frames (COM under 0.1 m/s, at the top and bottom of each squat) put gravity along the
+    turned up, both ways, and the floor under the feet, which span neither axis, takes that tilt from it."""
     squat = synthetic_squat()
     a, b = np.radians(2.5), np.radians(1.5)
     Rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
@@ -208,12 +209,15 @@ def test_statics_put_gravity_over_feet_that_never_leave_the_floor():
     turned = squat.with_joints(squat.joints @ R.T)
     feet = turned.select(CONTACT_POINTS)
     down = np.ones(feet.shape[:2], bool)
-    up = statics_up(body_and_com(turned.joints, turned.joint_names, 70.0)[1], feet, down)
+    com = body_and_com(turned.joints, turned.joint_names, 70.0)[1]
+    up = statics_up(com, feet, down, turned.fps)
     true_up = R @ [0.0, 0.0, 1.0]
     assert np.degrees(np.arccos(np.clip(up @ true_up, -1, 1))) < 0.1
     normal, _ = fit_plane(feet.reshape(-1, 3), prior_up=up)
     assert tilt_from_up_deg(fit_plane(feet.reshape(-1, 3))[0]) < 1e-6  # the feet alone: level
     assert np.degrees(np.arccos(np.clip(normal @ true_up, -1, 1))) < 0.1
+    fast = statics_up(com, feet, down, turned.fps, quiet_speed_mps=0.01)  # no quiet frames, no steps: level
+    assert fast @ [0, 0, 1] == 1.0
 
 
 def _tilted(points: np.ndarray, deg: float) -> tuple[np.ndarray, np.ndarray]:

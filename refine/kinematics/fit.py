@@ -236,10 +236,11 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
     # where the feet cannot show the floor's tilt (across a walk; both ways under feet that stay in place), an
-    # estimate's floor is level under the gravity its statics show (a world-frame estimate's up is off by a few
-    # degrees); a precise input keeps its own up (a capture floor is level). Any mass will do: the total does not
-    # move the COM.
-    up = None if precise else statics_up(body_and_com(x, motion.joint_names, 70.0)[1], x[:, FOOT], labels)
+    # estimate's floor is level under the gravity its statics show (its quiet stance, or its steps: a world-frame
+    # estimate's up is off by a few degrees); a precise input keeps its own up (a capture floor is level). Any mass
+    # will do: the total does not move the COM.
+    up = None if precise else statics_up(body_and_com(x, motion.joint_names, 70.0)[1], x[:, FOOT], labels,
+                                            motion.fps)
     floor = _floor_from(x, labels, up)
     reports = [rep1]
     for solve in range(1, config.irls_rounds + 1):
