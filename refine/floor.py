@@ -159,8 +159,9 @@ def statics_up(com: np.ndarray, points: np.ndarray, labels: np.ndarray, fps: flo
     (``points`` (T, 4, 3) and ``labels`` (T, 4) for ``CONTACT_POINTS``), normalised. Two kinds of frames show it:
     - quiet double stance, both feet down and the COM (low-passed at 2 Hz) slower than ``quiet_speed_mps``, for at
       least ``min_quiet_s`` in all: static equilibrium puts the COM over the centre of pressure, between the feet
-      (clean squat 0.96 degrees from +Z over all its frames; its noisy copies' quiet frames 0.8-1.1 after the
-      kinematic fit, the drop jump's, standing before and after, 1.1 on its world-frame copy);
+      (after the kinematic fit, u from the noisy squats' quiet frames is 0.8-1.1 degrees from the truth's up, from
+      the world-frame drop jump's, standing on its box and after landing, 1.1: the pressure is not quite under the
+      heel-toe midpoints);
     - else a motion that steps, each foot alone down in at least ``min_single`` of the frames (walks and runs:
       0.31-0.45 on ../shared/data), over all its supported frames: the feet share the load, so the centre of
       pressure averages to the middle between them. On ../shared/data/forceplate walks and runs u is within 0.8
