@@ -31,6 +31,7 @@ from refine.kinematics.solve import (
 from refine.metrics.accuracy import joint_errors
 from refine.metrics.forces import implied_force
 from refine.signal import lowpass
+from refine.skeletons import CONTACT_POINTS
 
 FEET = np.array([n.endswith(("heel", "toe")) for n in IDX])
 
@@ -171,6 +172,24 @@ def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     noisy = fit_kinematics(_noisy(clean, 0.03), ContactSchedule(labels, None, "test"))
     assert noisy.report["fit_noise_m"] > 0.02
     assert noisy.report["contact_drop_above_m"] == pytest.approx(0.10)
+
+
+def test_a_root_relative_inputs_labels_its_guessed_first_heights_disowned_come_back_on_the_floor():
+    """The sample root-relative drop jump ends landing, both toes labelled down. Its first pass, whose heights are
+    the start path's guess, held them 10 cm up in some frames, the last one among them (12 labels dropped there);
+    the next pass, held by the labels kept, has those points on the floor, so they come back and the last pass pins
+    them: the dynamics then carries the landing to the clip's end (measured: 1.9 body weights in its last frame,
+    where without the labels the force had to fall to 0; 16 IPOPT iterations, 30 before)."""
+    motion = refine.load(SAMPLES / "dropjump_noisy_rootrel.npz")
+    contacts = refine.detect_contacts(motion)
+    assert contacts.labels[-1, [1, 3]].all()
+    fit = fit_kinematics(motion, contacts)
+    assert fit.report["contacts_dropped"] == 0
+    assert fit.contacts.labels[-1, [1, 3]].all()
+    toes = fit.motion.select(CONTACT_POINTS)[-1, [1, 3]]
+    assert np.abs(fit.floor.clearance(toes)).max() < 0.005
+    dynamics = refine.fit_dynamics(fit, mass=60.2)
+    assert dynamics.forces[-1, :, 2].sum() > 60.2 * 9.81
 
 
 def test_labels_lingering_at_the_ends_of_a_mocap_stance_are_trimmed_and_the_feet_follow_the_input():

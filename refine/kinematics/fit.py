@@ -232,8 +232,8 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     if not motion.root_relative:
         drop_above = float(np.clip(config.drop_contact_noise * noise, config.drop_contact_min_m, drop_above))
         lift = max(config.drop_contact_noise * noise, config.edge_lift_min_m)
-    disowned = labels & (floor.clearance(x[:, FOOT]) > drop_above)
-    disowned |= lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
+    high = labels & (floor.clearance(x[:, FOOT]) > drop_above)
+    disowned = high | lifted_stance_edges(labels, floor.clearance(y[:, FOOT]), lift)
     labels = labels & ~disowned
     # where the feet cannot show the floor's tilt (across a walk; both ways under feet that stay in place), an
     # estimate's floor is level under the gravity its statics show (its quiet stance, or its steps: a world-frame
@@ -250,8 +250,14 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
         q, rep = solve_windows(skel, q, terms)
         reports.append(rep)
         x, _ = skel.forward(q)
-        far = labels & (floor.clearance(x[:, FOOT]) > config.drop_held_above_m)  # held up by the other terms
+        clearance = floor.clearance(x[:, FOOT])
+        far = labels & (clearance > config.drop_held_above_m)  # held up by the other terms
         labels, disowned = labels & ~far, disowned | far
+        if motion.root_relative and solve < config.irls_rounds:  # its first pass's heights were the start path's
+            # guess: a label they disowned comes back where this pass, held by the labels kept, has the point on its
+            # support, and the next pass pins it (a drop jump's last frame, landing: without it the forces fell to 0)
+            back = high & (clearance <= config.drop_held_above_m)
+            labels, disowned, high = labels | back, disowned & ~back, high & ~back
         floor = _floor_from(x, labels, up)
     refined = motion.with_joints(x, root_relative=False)
     report = {"status": reports[-1]["status"], "passes": reports, "seconds": time.perf_counter() - t0,
