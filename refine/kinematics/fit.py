@@ -188,8 +188,8 @@ def fit_kinematics(motion: Motion, contacts: ContactSchedule, config: Kinematics
     if bearings:
         image = bearings_of(motion, keypoint_w)
         bearings = image is not None
-    if bearings:  # held across its camera's rays by them, along the rays by its planted feet (KinematicsConfig)
-        config = dataclasses.replace(config, absolute_weight=config.absolute_weight_bearings)
+        if bearings:  # held across its camera's rays by them, along the rays by its planted feet (KinematicsConfig)
+            config = dataclasses.replace(config, absolute_weight=config.absolute_weight_bearings)
     labels = contacts.labels.copy()
     start = lowpass(motion.joints, motion.fps, config.smooth_cutoff_hz)  # a smooth start: fewer iterations
     if motion.root_relative:
