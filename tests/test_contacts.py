@@ -18,9 +18,10 @@ from refine.contacts.ground_line import GroundLinePrior, ground_line_heights
 from refine.contacts.labels import split_heel_toe
 from refine.contacts.model import ContactModel
 from refine.contacts.stage import ContactsConfig, detect_contacts
-from refine.contacts.train import TrainConfig, fit, noisy_batches, resample
+from refine.contacts.train import TrainConfig, fit, floor_contact_ceiling, noisy_batches, resample
 from refine.errors import InputError
 from refine.metrics.accuracy import f1
+from refine.metrics.truth import Truth
 from refine.motion import Motion
 
 
@@ -105,13 +106,31 @@ def test_training_is_deterministic_on_a_small_set():
 
 
 @pytest.mark.xfail(strict=True, reason="issue 3 acceptance not met yet: held-out mean F1 on the real MediaPipe "
-                   "clips is 0.72 (heuristic 0.29); see models/contacts_v1.md")
+                   "clips is 0.72 (heuristic 0.29), and labels of contact with the floor reach 0.84 at best (the "
+                   "parkour truth counts a foot on the vault box); see models/contacts_v1.md")
 def test_mean_f1_on_real_mediapipe_clips():
     shared_path("mediapipe33")
     from refine.contacts.train import evaluate_mediapipe
 
     result = evaluate_mediapipe(ContactModel.load(), shared_path())
     assert result["mean_f1"] >= 0.85
+
+
+def test_the_floor_contact_ceiling_scores_labels_blind_to_a_foot_on_a_box():
+    """The left foot stands on the floor, the right one on a 1 m box: labels that find every floor contact and
+    nothing else score 1 on the left and 0 on the right; with the right foot on the floor too, 1."""
+    from refine.skeletons import CANONICAL_JOINTS
+
+    T, names = 20, list(CANONICAL_JOINTS)
+    joints = np.zeros((T, len(names), 3))
+    contact = np.zeros((T, 2), bool)
+    contact[:10, 0] = contact[5:15, 1] = True
+    for j in ("r_ankle", "r_toe"):
+        joints[5:15, names.index(j), 2] = 1.0
+    truth = Truth(joints, 25.0, contact=contact, contact_valid=np.ones((T, 2), bool))
+    assert floor_contact_ceiling(truth) == pytest.approx(0.5)
+    joints[..., 2] = 0.05
+    assert floor_contact_ceiling(truth) == pytest.approx(1.0)
 
 
 def test_features_are_finite_and_fps_free():

@@ -9,6 +9,7 @@ from ..io.atomic import write_text_atomic
 from .ballistic import BallisticPrior
 from .ground_line import GroundLinePrior
 from .model import ContactModel
+from .train import RAISED_M
 
 
 def compact(evaluation: dict) -> dict:
@@ -18,10 +19,14 @@ def compact(evaluation: dict) -> dict:
 
 
 def _table(evaluation: dict) -> str:
-    lines = ["| file | F1 (model) | F1 (heuristic) |", "|---|---|---|"]
-    lines += [f"| {r['file']} | {r['f1']:.3f} | {r['f1_heuristic']:.3f} |" for r in evaluation["rows"]]
-    lines.append(f"| **mean** | **{evaluation['mean_f1']:.3f}** | {evaluation['mean_f1_heuristic']:.3f} |")
-    lines.append(f"| min | {evaluation['min_f1']:.3f} | |")
+    ceiling = "f1_floor_ceiling" in evaluation["rows"][0]  # the parkour clips: contacts on obstacles
+    more = (" F1 (all floor contacts, nothing else) |", "---|") if ceiling else ("", "")
+    lines = [f"| file | F1 (model) | F1 (heuristic) |{more[0]}", f"|---|---|---|{more[1]}"]
+    lines += [f"| {r['file']} | {r['f1']:.3f} | {r['f1_heuristic']:.3f} |"
+              + (f" {r['f1_floor_ceiling']:.3f} |" if ceiling else "") for r in evaluation["rows"]]
+    lines.append(f"| **mean** | **{evaluation['mean_f1']:.3f}** | {evaluation['mean_f1_heuristic']:.3f} |"
+                 + (f" {evaluation['mean_f1_floor_ceiling']:.3f} |" if ceiling else ""))
+    lines.append(f"| min | {evaluation['min_f1']:.3f} | |" + (" |" if ceiling else ""))
     hist = ", ".join(f"{k}: {v}" for k, v in evaluation["onset_error_histogram"].items())
     lines.append("")
     lines.append(f"Onset/offset error (frames; 10 = 10 or more): median {evaluation['onset_error_median_frames']:.1f}, "
@@ -84,7 +89,9 @@ Foot-level F1 (a foot is in contact if heel or toe is), on frames where the meas
 {_table(loto)}
 
 ### mediapipe33 (real MediaPipe estimates, 25 fps, root-relative; truth parkour_gt where `force_valid`)
-No parkour clip is used in training. Hands touch obstacles in these moves; the model only sees feet.
+No parkour clip is used in training. Hands touch obstacles in these moves; the model only sees feet. The last
+column scores labels equal to the truth's except where a foot stands on an obstacle (ankle and toe both more
+than {RAISED_M:g} m above the floor: the vault box): what a classifier of contact with the floor scores at best.
 {_table(mp)}
 
 ## Limits (what the scores above show)
@@ -92,6 +99,10 @@ No parkour clip is used in training. Hands touch obstacles in these moves; the m
   <= 1 frame; MediaPipe mean >= 0.85): forceplate_noisy mean {loto['mean_f1']:.3f}, \
 {sum(r['f1'] < 0.8 for r in loto['rows'])} file(s) below 0.80, median onset error \
 {loto['onset_error_median_frames']:.1f} frames; MediaPipe mean {mp['mean_f1']:.3f}.
+- That MediaPipe target lies above what labels of contact with the floor can reach: perfect on the floor and
+  blind to the vault box, they score {mp['mean_f1_floor_ceiling']:.3f} (the last column above). The box holds the
+  right foot's every contact in sv01 and sv04 (their right foot scores 0 without it) and 7 of its frames in sv03;
+  MediaPipe's keypoints of that foot move 1-4 leg lengths per second there, so no stillness cue finds it.
 - The three thresholds of the clean-mocap rule were calibrated once on all 8 force-plate trials, so each
   held-out fold's labels of the clean-mocap clips carry a little of its trial (3 numbers; the plate labels of
   the held-out trial itself are never trained on).

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,10 +31,14 @@ from ..io.load import motion_from_raw
 from ..metrics.accuracy import f1
 from ..motion import Motion
 from ..noise import FRAMES, NoiseConfig, add_monocular_noise, to_raw
+from ..skeletons import CANONICAL_JOINTS
 from .decode import viterbi
 from .features import FeatureConfig, contact_features, has_image
 from .labels import rule_feet, split_heel_toe, truth_feet
 from .model import ContactModel, DecodeConfig, model_key
+
+if TYPE_CHECKING:
+    from ..metrics.truth import Truth
 
 log = logging.getLogger(__name__)
 GROUPS = ("forceplate", "mocap_clean")
@@ -246,7 +251,10 @@ def heuristic(motion: Motion):
 def _summary(rows: list[dict]) -> dict:
     errs = [e for r in rows for e in r["onset_errors"]]
     values, counts = np.unique(np.minimum(errs, 10), return_counts=True) if errs else ([], [])
-    return {"mean_f1": float(np.mean([r["f1"] for r in rows])), "min_f1": float(np.min([r["f1"] for r in rows])),
+    ceiling = {"mean_f1_floor_ceiling": float(np.mean([r["f1_floor_ceiling"] for r in rows]))} if (
+        rows and "f1_floor_ceiling" in rows[0]) else {}
+    return {**ceiling, "mean_f1": float(np.mean([r["f1"] for r in rows])),
+            "min_f1": float(np.min([r["f1"] for r in rows])),
             "mean_f1_heuristic": float(np.mean([r["f1_heuristic"] for r in rows])),
             "onset_error_median_frames": float(np.median(errs)) if errs else float("nan"),
             "onset_error_p90_frames": float(np.percentile(errs, 90)) if errs else float("nan"),
@@ -289,6 +297,25 @@ def evaluate_mediapipe(model: ContactModel, data_dir: Path) -> dict:
         truth = load_truth(truth_path)
         r = evaluate_file(model, motion, truth.contact, truth.contact_valid)
         h = evaluate_file(None, motion, truth.contact, truth.contact_valid, rule=heuristic)
-        rows.append({"file": path.name, "f1": r["f1"], "f1_heuristic": h["f1"], "onset_errors": r["onset_errors"]})
-        log.info("%-45s F1 %.3f (heuristic %.3f)", path.name, r["f1"], h["f1"])
+        ceiling = floor_contact_ceiling(truth)
+        rows.append({"file": path.name, "f1": r["f1"], "f1_heuristic": h["f1"], "onset_errors": r["onset_errors"],
+                     "f1_floor_ceiling": ceiling})
+        log.info("%-45s F1 %.3f (heuristic %.3f; floor contacts only, perfect: %.3f)", path.name, r["f1"], h["f1"],
+                 ceiling)
     return {"rows": rows, **_summary(rows)}
+
+
+RAISED_M = 0.3  # a foot whose ankle and toe are both this far above the truth's floor stands on an obstacle
+
+
+def floor_contact_ceiling(truth: Truth) -> float:
+    """The foot-level F1 of labels equal to the truth's contacts except those on a raised surface (a vault box):
+    what a classifier that finds every contact with the floor, and only those, scores. (Its labels are the feet's
+    contact with the one floor; on the parkour clips a foot on a 1 m box moves in MediaPipe's keypoints.)"""
+    names = list(CANONICAL_JOINTS)
+    z = truth.joints[..., 2]
+    raised = np.stack([np.fmin(z[:, names.index(f"{s}_ankle")], z[:, names.index(f"{s}_toe")]) > RAISED_M
+                       for s in "lr"], axis=1)
+    valid, contact = truth.contact_valid, truth.contact.astype(bool)
+    best = contact & ~raised
+    return float(np.mean([f1(best[valid[:, k], k], contact[valid[:, k], k]) for k in range(2) if valid[:, k].any()]))
