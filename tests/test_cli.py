@@ -180,4 +180,4 @@ def test_a_failed_dynamics_stage_exits_3_and_writes_the_kinematic_result_marked(
         assert not np.any(z["forces"])
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["stages"]["dynamics"]["status"] == "failed"
-    assert "IPOPT" in doc["stages"]["dynamics"]["message"]
+    assert "IPOPT" in doc["stages"]["dynamics"]["message"] and "max_iterations" in doc["stages"]["dynamics"]["message"]

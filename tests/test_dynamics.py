@@ -414,6 +414,19 @@ def test_impacts_are_relaxed_for_precise_input_only():
         assert len(fit_dynamics(fit, mass=MASS).report["impacts"]) == impacts
 
 
+def test_a_failed_solve_says_what_to_try_by_why_ipopt_stopped():
+    """Out of iterations: more of them. Locally infeasible: the contacts and the floor, which set the bounds, naming
+    the raised levels the kinematic fit found (a walk rising 1 m over its 2.4 s came out of the kinematic fit on
+    stairs of 3 levels, on which IPOPT reports Infeasible_Problem_Detected)."""
+    from refine.dynamics.fit import _failure_hint
+
+    motion, _ = _pose()
+    stairs = KinematicFit(motion, None, Floor(np.array([0.0, 0.0, 1.0]), np.zeros(3), levels=(0.25, 0.5)), None, {})
+    assert "max_iterations" in _failure_hint("Maximum_Iterations_Exceeded", stairs)
+    hint = _failure_hint("Infeasible_Problem_Detected", stairs)
+    assert "no motion within its bounds" in hint and "3 levels" in hint and "max_iterations" not in hint
+
+
 def test_a_flight_held_up_by_something_else_is_refused_and_a_free_fall_is_not():
     t = np.arange(80) / FPS
     flight = np.zeros((80, 4), bool)

@@ -86,8 +86,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     if not sol.success:
         where = f" in window {sol.report['window']}" if "window" in sol.report else ""
         raise StageError(f"dynamics: IPOPT stopped with {sol.report['status']} after {sol.report['iterations']} "
-                         f"iterations{where}; the kinematic result is kept. Try a larger [dynamics] max_iterations, "
-                         "or check the contact labels (refine run --stages contacts)")
+                         f"iterations{where}; the kinematic result is kept. {_failure_hint(sol.report['status'], fit)}")
     first = sol.report
     if ref.n_frames == problem.T:
         sol, moves = refine_timing(problem, sol, config)
@@ -119,6 +118,21 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     source = fit.contacts.source + (" (dynamics timing)" if moves else "")
     schedule = ContactSchedule(sol.contacts, fit.contacts.scores, source)
     return DynamicFit(motion, sol.com, sol.forces, sol.force_points, schedule, fit.floor, report)
+
+
+INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")  # IPOPT statuses of a local infeasibility
+
+
+def _failure_hint(status: str, fit: KinematicFit) -> str:
+    """What to try after IPOPT's ``status``: more iterations when it ran out of them; otherwise the contacts and
+    the floor, which fix the problem's bounds (an infeasible problem: no motion obeys the dynamics on them)."""
+    if status == "Maximum_Iterations_Exceeded":
+        return "Try a larger [dynamics] max_iterations"
+    levels = len(fit.floor.levels)
+    floor = (f"the floor of {levels + 1} levels the kinematic fit found (stairs or a box? a ramp is outside the "
+             f"model)" if levels else "the fitted floor")
+    found = ("It found no motion within its bounds that obeys the dynamics: " if status in INFEASIBLE else "")
+    return f"{found}check the contact labels and {floor} (refine run --stages contacts,kinematics writes them)"
 
 
 def _offsets(sol: Solution, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
