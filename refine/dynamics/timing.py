@@ -9,7 +9,11 @@ frame the body is pushed in has the COM accelerate against gravity. A stance edg
 and inner neighbour carry less than ``timing_release_bw`` leaves it.
 A boundary moves by at most one frame from where the classifier put it (its timing is good to a
 frame or two; this is local repair, not a detector). The same compiled problem re-solves from the
-previous solution; the round's moves are kept only when that final re-solve succeeds.
+previous solution; the round's moves are kept only when that final re-solve succeeds. (An SQP re-solve
+with OSQP for its QPs, CasADi's ``sqpmethod`` on the same exact derivatives with the Hessian regularized, warm
+from the solution and its multipliers, was measured instead on rajagopal_walk with its touch-downs offered: 8
+SQP iterations took 1.4 s and had not converged, the dual infeasibility falling 0.65 -> 0.04 with OSQP at
+1e-5, 20 iterations 5.2 s at 1e-7; IPOPT's warm re-solve took 12 iterations, 0.3 s, as many as from cold.)
 
 Status: off by default (``timing_rounds = 0``). On exact motion it restores a late touch-down and
 leaves correct boundaries alone (tests/test_dynamics.py). On the 32 force-plate files (clean and noisy,
