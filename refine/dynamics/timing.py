@@ -13,7 +13,8 @@ previous solution; the round's moves are kept only when that final re-solve succ
 with OSQP for its QPs, CasADi's ``sqpmethod`` on the same exact derivatives with the Hessian regularized, warm
 from the solution and its multipliers, was measured instead on rajagopal_walk with its touch-downs offered: 8
 SQP iterations took 1.4 s and had not converged, the dual infeasibility falling 0.65 -> 0.04 with OSQP at
-1e-5, 20 iterations 5.2 s at 1e-7; IPOPT's warm re-solve took 12 iterations, 0.3 s, as many as from cold.)
+1e-5, 20 iterations 5.2 s at 1e-7; IPOPT's warm re-solve took 12 iterations, 0.3 s, as many as from cold, and
+with its warm-start options (warm_start_init_point, mu_init 1e-4 to 1e-6, bound pushes 1e-3 to 1e-9) 11-136.)
 
 Status: off by default (``timing_rounds = 0``). On exact motion it restores a late touch-down and
 leaves correct boundaries alone (tests/test_dynamics.py). On the 32 force-plate files (clean and noisy,
