@@ -129,6 +129,8 @@ def test_the_floor_contact_ceiling_scores_labels_blind_to_a_foot_on_a_box():
         joints[5:15, names.index(j), 2] = 1.0
     truth = Truth(joints, 25.0, contact=contact, contact_valid=np.ones((T, 2), bool))
     assert floor_contact_ceiling(truth) == pytest.approx(0.5)
+    joints[..., 2] += 2.0  # the same scene with its floor 2 m up
+    assert floor_contact_ceiling(truth) == pytest.approx(0.5)
     joints[..., 2] = 0.05
     assert floor_contact_ceiling(truth) == pytest.approx(1.0)
 

@@ -311,11 +311,12 @@ RAISED_M = 0.3  # a foot whose ankle and toe are both this far above the truth's
 def floor_contact_ceiling(truth: Truth) -> float:
     """The foot-level F1 of labels equal to the truth's contacts except those on a raised surface (a vault box):
     what a classifier that finds every contact with the floor, and only those, scores. (Its labels are the feet's
-    contact with the one floor; on the parkour clips a foot on a 1 m box moves in MediaPipe's keypoints.)"""
+    contact with the one floor; on the parkour clips a foot on a 1 m box moves in MediaPipe's keypoints.) The floor
+    is the truth's lowest foot level: the 5th percentile over frames and feet of the lower of ankle and toe."""
     names = list(CANONICAL_JOINTS)
     z = truth.joints[..., 2]
-    raised = np.stack([np.fmin(z[:, names.index(f"{s}_ankle")], z[:, names.index(f"{s}_toe")]) > RAISED_M
-                       for s in "lr"], axis=1)
+    low = np.stack([np.fmin(z[:, names.index(f"{s}_ankle")], z[:, names.index(f"{s}_toe")]) for s in "lr"], axis=1)
+    raised = low - np.nanpercentile(low, 5) > RAISED_M
     valid, contact = truth.contact_valid, truth.contact.astype(bool)
     best = contact & ~raised
     return float(np.mean([f1(best[valid[:, k], k], contact[valid[:, k], k]) for k in range(2) if valid[:, k].any()]))
