@@ -92,6 +92,7 @@ Foot-level F1 (a foot is in contact if heel or toe is), on frames where the meas
 No parkour clip is used in training. Hands touch obstacles in these moves; the model only sees feet. The last
 column scores labels equal to the truth's except where a foot stands on an obstacle (ankle and toe both more
 than {RAISED_M:g} m above the floor: the vault box): what a classifier of contact with the floor scores at best.
+
 {_table(mp)}
 
 ## Limits (what the scores above show)
