@@ -225,6 +225,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="video size in pixels, split between the panels (default 640x480)")
     p.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
     p.add_argument("--png", type=Path, metavar="STRIP", help="also write a PNG strip of 6 key frames")
+    g = p.add_argument_group("the --compare pose file, read as 'refine run' read it (its frame rate, when the "
+                             "file does not say, is the result's)")
+    g.add_argument("--skeleton", help="joint order/names of the file (e.g. mediapipe33; needed when it has no "
+                                      "joint names)")
+    g.add_argument("--up", help="which of its axes points up: +x, -x, +y, -y, +z, -z")
+    g.add_argument("--units", help="its units: m, cm, mm, inch, cmu, or metres per unit")
     _add_verbosity(p)
 
     p = sub.add_parser("train-contacts", help="train the contact model from ../shared/data (minutes, deterministic)",
@@ -406,7 +412,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     from .render import compare_output, render
 
     result = read_result(args.result)
-    outputs = [result] if args.compare is None else [compare_output(args.compare, result.mass), result]
+    outputs = [result] if args.compare is None else [
+        compare_output(args.compare, result.mass, result.motion.fps, args.skeleton, args.up, args.units), result]
     render(outputs, result.mass, args.output, size=args.size, fps=args.fps, png=args.png)
     return 0
 

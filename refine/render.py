@@ -35,7 +35,7 @@ from .config import RunConfig
 from .contacts import ContactSchedule
 from .errors import InputError, RefineError
 from .floor import Floor
-from .io import load
+from .io import motion_from_raw, read_raw
 from .io.atomic import atomic_path
 from .io.result import is_result_file, read_result
 from .metrics.forces import GRAVITY_MPS2
@@ -72,12 +72,16 @@ class StageLike(Protocol):
     force_points: np.ndarray | None
 
 
-def compare_output(path: str | Path, mass: float) -> StageLike:
+def compare_output(path: str | Path, mass: float, fps: float | None = None, skeleton: str | None = None,
+                   up: str | None = None, units: str | float | None = None) -> StageLike:
     """What to show beside a result: another result.npz as saved, or a pose file evaluated as loaded
-    (the pipeline's 'input' stage: default floor and rule-based contacts)."""
+    (the pipeline's 'input' stage: default floor and rule-based contacts), read with the loader's ``skeleton``,
+    ``up`` and ``units`` as ``refine run`` took them, at ``fps`` (the result's) when the file does not say."""
     if is_result_file(path):
         return read_result(path)
-    return evaluate_input(load(path), mass, RunConfig())
+    raw = read_raw(path)
+    motion = motion_from_raw(raw, path, skeleton=skeleton, fps=raw.fps or fps, up=up, units=units)
+    return evaluate_input(motion, mass, RunConfig())
 
 
 @contextmanager

@@ -11,6 +11,7 @@ import pytest
 from conftest import SAMPLES
 
 from refine.cli import main
+from refine.errors import InputError
 from refine.floor import Floor
 from refine.io import load
 from refine.io.result import read_result
@@ -21,6 +22,7 @@ from refine.render import (
     CONTACT_ON,
     Panel,
     _scene_xml,
+    compare_output,
     headless_gl,
     platforms,
     video_frames,
@@ -74,6 +76,19 @@ def test_render_cli_writes_a_decodable_side_by_side_video_and_strip(saved, tmp_p
     assert np.mean(right[..., 0] > right[..., 2] + 60) > np.mean(left[..., 0] > left[..., 2] + 60) + 0.01
     image = cv2.imread(str(strip))
     assert image.shape == (2 * 240, 6 * 160, 3)
+
+
+def test_the_compare_input_is_read_with_the_loader_options_and_the_results_rate(saved, tmp_path):
+    """A pose file without joint names or a frame rate (as MediaPipe's landmarks come): --compare reads it with
+    --skeleton, at the result's frame rate; without --skeleton the loader's error names the flag."""
+    bare = tmp_path / "bare.npz"
+    np.savez(bare, joints=load(WALK).joints)  # the canonical 19 joints in order, nothing else
+    shown = compare_output(bare, 70.0, 60.0, skeleton="evalpack19")
+    assert shown.motion.fps == 60.0 and shown.motion.n_frames == 151
+    with pytest.raises(InputError, match="--skeleton"):
+        compare_output(bare, 70.0, 60.0)
+    assert main(["render", str(saved), "-o", str(tmp_path / "v.mp4"), "--compare", str(bare), "--skeleton",
+                 "evalpack19", "--size", "160x120", "-q"]) == 0
 
 
 def test_render_options_are_checked(saved, tmp_path, capsys):
