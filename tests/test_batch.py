@@ -94,6 +94,19 @@ def test_summary_csv_matches_json(mixed):
             assert (float(row[key]) if row[key] else None) == pytest.approx(value)
 
 
+def test_a_failed_stage_is_reported_once_per_file(tmp_path, capfd):
+    """The worker's pipeline logs the failed stage and its record brings the message back to the runner, which
+    reports it: one line per file, not two."""
+    src = tmp_path / "in"
+    src.mkdir()
+    shutil.copy(SAMPLES / "walk_noisy_world.npz", src / "walk.npz")
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[dynamics]\nmax_iterations = 1\n")  # IPOPT cannot finish in one iteration
+    assert main(["batch", str(src), "-o", str(tmp_path / "out"), "--jobs", "1", "--config", str(cfg), "-q"]) == 1
+    err = capfd.readouterr().err
+    assert err.count("stage dynamics failed") == 1 and "walk.npz: failed" in err
+
+
 def test_resume_skips_complete_results_and_force_redoes_them(tmp_path):
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir()

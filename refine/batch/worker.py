@@ -54,11 +54,22 @@ def _test_hooks(task: Task) -> None:
         time.sleep(3600)
 
 
+def _not_the_stage_failure(record: logging.LogRecord) -> bool:
+    """Drop the pipeline's own line for a failed stage: its message comes back in the task's record, which the
+    runner reports, once per file (as it reports a crash or a timeout, which no worker can)."""
+    return record.levelno < logging.ERROR
+
+
 def _refine(task: Task, config: RunConfig) -> Record:
     truth = load_truth(task.truth) if task.truth else None
     motion = load(task.input, **asdict(config.load))
     _test_hooks(task)
-    result = run(motion, config, truth)
+    pipeline_log = logging.getLogger(run.__module__)
+    pipeline_log.addFilter(_not_the_stage_failure)
+    try:
+        result = run(motion, config, truth)
+    finally:
+        pipeline_log.removeFilter(_not_the_stage_failure)
     save(result, task.outdir)
     final = result.metrics[result.final.name]
     failed = result.failed
