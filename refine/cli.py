@@ -289,9 +289,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .io import load
     from .metrics import load_truth
     from .pipeline import run
-    from .save import save
+    from .save import check_outdir, save
 
     formats = parse_formats(args.export) if args.export else ()
+    check_outdir(args.output)  # before the run: it may be long
     config = _run_config(args)
     truth = load_truth(args.truth) if args.truth else None
     motion = load(args.input, **asdict(config.load))

@@ -82,6 +82,9 @@ class RunConfig:
         unknown = [s for s in self.stages if s not in STAGE_ORDER]
         if unknown:
             raise InputError(f"unknown stage(s) {', '.join(unknown)}; stages are {', '.join(STAGE_ORDER)}")
+        if "dynamics" in self.stages and "kinematics" not in self.stages:
+            raise InputError("the dynamics stage needs the kinematics stage's skeleton and floor: --stages "
+                             "contacts,kinematics,dynamics (the default)")
         if self.mass is not None and not (20.0 <= self.mass <= 250.0):
             raise InputError(f"--mass {self.mass} kg is outside 20..250 kg")
         if self.sex not in ("male", "female"):

@@ -181,6 +181,9 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
     assert main(["batch", str(tmp_path), "-o", str(tmp_path / "out"), "--jobs", "0"]) == 2
     assert "--jobs 0" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+    assert main(["batch", str(tmp_path), "-o", str(tmp_path / "notes.txt")]) == 2  # a file, not a directory
+    assert "a file of that name exists" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "x"
 
 
 def test_tasks_mirror_the_tree_and_leave_the_output_out(tmp_path):

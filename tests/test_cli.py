@@ -69,6 +69,22 @@ def test_bad_input_fails_cleanly(case, tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("flags, needle", [
+    (["-o", "{input}"], "a file of that name exists"),  # the input itself as the output directory
+    (["-o", "{tmp}/afile"], "a file of that name exists"),
+    (["-o", "{tmp}/out", "--stages", "contacts,dynamics"], "needs the kinematics stage"),
+])
+def test_bad_flags_fail_before_the_run_and_write_nothing(flags, needle, tmp_path, capsys):
+    src = tmp_path / "walk.npz"
+    src.write_bytes((SAMPLES / "walk_noisy_world.npz").read_bytes())
+    (tmp_path / "afile").write_text("keep me")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    code = main(["run", str(src), *[f.format(input=src, tmp=tmp_path) for f in flags]])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("refine: error:") and needle in err[0], err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
 def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["run", str(SAMPLES / "walk_noisy_world.npz"), "--truth", str(SAMPLES / "walk_truth.npz"),

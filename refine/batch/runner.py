@@ -14,6 +14,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from ..config import RunConfig
 from ..errors import InputError
+from ..save import check_outdir
 from .local import run_local
 from .summary import write_summary
 from .tasks import find_tasks
@@ -47,6 +48,7 @@ def run_batch(input_dir: str | Path, out_dir: str | Path, config: RunConfig | No
         raise InputError(f"--timeout {timeout}: need a positive number of seconds")
     config = config or RunConfig()
     jobs = jobs or default_jobs()
+    check_outdir(out_dir)
     tasks = find_tasks(input_dir, out_dir, pattern, truth_dir)
     records: list[Record] = []
     todo = []
