@@ -24,6 +24,7 @@ BEFORE, AFTER, TRUTH, STANCE = "#e66101", "#2166ac", "black", "#dddddd"
 WIDTH_IN, ROW_IN = 9.0, 1.7
 LEGEND_ORDER = ("input", "final", "force plates")
 SPEED_FLOOR_MPS = 1e-3  # log-scale floor of the skate plot
+MAX_POINTS = 2000  # per drawn series: about twice the figure's width in pixels (a 10-minute input has 60 000 frames)
 _RC = {"svg.fonttype": "none", "font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
        "legend.frameon": False, "legend.fontsize": 8}
 # The XML prolog, DOCTYPE, metadata and namespace declarations: an inline <svg> in HTML needs none of them
@@ -57,9 +58,27 @@ def _figure(rows: int, cols: int = 1, height: float | None = None, **kw) -> tupl
 
 
 def _shade(ax: Axes, time: np.ndarray, mask: np.ndarray, label: str | None = None) -> None:
-    """Grey background where ``mask`` (T,) is true."""
-    ax.fill_between(time, 0, 1, where=mask, step="mid", color=STANCE, lw=0, transform=ax.get_xaxis_transform(),
-                    label=label)
+    """Grey background where ``mask`` (T,) is true, each run of frames one rectangle (half a frame past its ends)."""
+    dt = float(time[1] - time[0]) if len(time) > 1 else 1.0
+    for k, (a, n) in enumerate(_runs(np.asarray(mask, bool))):
+        ax.axvspan(time[a] - dt / 2, time[a] + (n - 0.5) * dt, color=STANCE, lw=0, label=None if k else label)
+
+
+def _decimated(x: np.ndarray, y: np.ndarray, limit: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) with at most ``limit`` samples: in buckets of consecutive samples, each bucket's lowest and highest
+    in time order (peaks and dips stay where they are drawn), an all-NaN bucket as one NaN (a gap stays a gap)."""
+    n = len(x)
+    if n <= limit:
+        return x, y
+    size = -(-2 * n // limit)  # samples per bucket, two kept from each
+    keep = []
+    for start in range(0, n, size):
+        part = y[start:start + size]
+        if np.isnan(part).all():
+            keep.append(start)
+        else:
+            keep += sorted({start + int(np.nanargmin(part)), start + int(np.nanargmax(part))})
+    return x[keep], y[keep]
 
 
 def _legend(fig: Figure) -> None:
@@ -74,7 +93,8 @@ def _legend(fig: Figure) -> None:
 
 def _plot(ax: Axes, time: np.ndarray, y: np.ndarray | None, color: str, label: str, **kw) -> None:
     if y is not None:
-        ax.plot(time, y, color=color, lw=1.6 if color == AFTER else 1.2, label=label, **kw)
+        ax.plot(*_decimated(time, np.asarray(y, float)), color=color, lw=1.6 if color == AFTER else 1.2, label=label,
+                **kw)
 
 
 @_styled
@@ -143,7 +163,9 @@ def com_plot(time: np.ndarray, height_before: np.ndarray, height_after: np.ndarr
     ax.set_ylabel("COM height (m)")
     ax = axes[0, 1]
     for path, color, name in ((path_before, BEFORE, "input"), (path_after, AFTER, "final")):
-        ax.plot(path[:, 0], path[:, 1], color=color, lw=1.4, label=name)
+        step = -(-len(path) // MAX_POINTS)  # a smooth curve: every step-th point, and the last
+        shown = np.concatenate([path[::step], path[-1:]])
+        ax.plot(shown[:, 0], shown[:, 1], color=color, lw=1.4, label=name)
         ax.plot(path[:1, 0], path[:1, 1], "o", color=color, ms=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")

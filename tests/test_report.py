@@ -105,6 +105,24 @@ def test_plots_mark_nan_gaps_and_return_titled_svg():
     assert "left foot" not in svg  # no per-foot data: only the total row
 
 
+def test_long_series_are_drawn_with_their_peaks_and_gaps_in_a_bounded_figure():
+    """10 minutes at 100 fps: each series is drawn from at most MAX_POINTS samples, its spike and its NaN gap
+    kept; the stance shading is one rectangle per stance. The GRF figure of such an input was 717 kB for one path
+    at 2 minutes before."""
+    n = 60_000
+    t = np.arange(n) / 100.0
+    y = np.sin(t)
+    y[31_337] = 5.0  # a one-frame spike
+    y[40_000:40_500] = np.nan  # a 5 s gap
+    x, yd = plots._decimated(t, y)
+    assert len(x) <= plots.MAX_POINTS and np.all(np.diff(x) > 0)
+    assert np.nanmax(yd) == 5.0 and x[np.nanargmax(yd)] == t[31_337]
+    assert np.isnan(yd[(x > 401) & (x < 404)]).all() and np.isfinite(yd[x < 399]).all()
+    stance = np.stack([(t % 1.0) < 0.6, (t % 1.0) > 0.5], axis=1)
+    svg = plots.grf_plot(t, stance, after=np.stack([y, y], axis=1), total_after=y)
+    assert len(svg) < 600_000, len(svg)
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="no chromium / chrome binary on PATH")
 def test_report_renders_in_headless_chromium(walk, tmp_path):
     paths = save(walk, tmp_path / "out")
