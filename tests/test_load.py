@@ -196,9 +196,29 @@ def test_a_path_whose_feet_never_stop_is_dropped_unless_kept():
 
 
 def test_csv_and_json_round_trip(tmp_path):
+    """Joints and frame rate come back (the CSV's rate from its time column, written to 6 decimals: 60 fps, where
+    1 / its median step read 59.9988)."""
     m = refine.load(WALK)
     for ext in ("csv", "json", "npz"):
         out = tmp_path / f"walk.{ext}"
         refine.io.writers.write_joints(m, out)
-        back = refine.load(out, fps=m.fps if ext == "csv" else None)
+        back = refine.load(out)
         assert np.allclose(back.joints, m.joints, atol=1e-5), ext
+        assert back.fps == pytest.approx(m.fps, rel=1e-6), ext
+
+
+def test_a_time_column_that_does_not_step_uniformly_is_an_error_naming_the_fix(tmp_path):
+    m = refine.load(WALK)
+    out = tmp_path / "walk.csv"
+    refine.io.writers.write_joints(m, out)
+    lines = out.read_text().splitlines()
+    col = lines[0].split(",").index("time")
+    jittered = [lines[0]]
+    for k, line in enumerate(lines[1:]):  # every other frame 2 ms late: a webcam's timestamps
+        cells = line.split(",")
+        cells[col] = f"{k / m.fps + 0.002 * (k % 2):.6f}"
+        jittered.append(",".join(cells))
+    out.write_text("\n".join(jittered) + "\n")
+    with pytest.raises(InputError, match=r"does not step uniformly \(steps 14.67 to 18.67 ms\); pass --fps"):
+        refine.load(out)
+    assert refine.load(out, fps=60.0).fps == 60.0

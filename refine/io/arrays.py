@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from .base import RawPose, reader
+from .base import RawPose, fps_from_time, reader
 
 EXTRA_KEYS = ("image_keypoints", "image_size", "intrinsics")
 
@@ -49,11 +49,9 @@ def raw_from_mapping(data: dict[str, Any], path: Path, fmt: str) -> RawPose:
             raise InputError(f"{path}: 'fps' is not a number: {data['fps']!r}; pass --fps") from None
         if not (np.isfinite(fps) and fps > 0):
             raise InputError(f"{path}: fps is {fps}; it must be a positive finite number; pass --fps")
-    elif "time" in data:
-        t = np.asarray(data["time"], dtype=np.float64).ravel()
-        dt = np.diff(t)
-        if len(dt) and np.all(dt > 0) and np.ptp(dt) < 1e-3 * np.median(dt) + 1e-6:
-            fps = float(1.0 / np.median(dt))
+    meta: dict[str, Any] = {"format": fmt}
+    if fps is None and "time" in data:
+        fps = fps_from_time(data["time"], meta)
     conf = None
     for key in ("confidence", "visibility"):
         if key in data:
@@ -64,7 +62,6 @@ def raw_from_mapping(data: dict[str, Any], path: Path, fmt: str) -> RawPose:
     units = str(_scalar(data["units"])) if "units" in data else None
     up = str(_scalar(data["up"])) if "up" in data else None
     extras = {k: np.asarray(data[k]) for k in EXTRA_KEYS if k in data}
-    meta: dict[str, Any] = {"format": fmt}
     for key in ("source", "frame", "motion_type", "license"):
         if key in data:
             meta[key] = str(_scalar(data[key]))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .base import RawPose, reader
+from .base import RawPose, fps_from_time, reader
 
 
 @reader(".csv")
@@ -37,10 +37,7 @@ def read_csv(path: Path) -> RawPose:
     if values.ndim != 2 or values.shape[1] != len(header):
         raise InputError(f"{path}: rows have a different number of columns than the header")
     joints = np.stack([values[:, list(c)] for c in cols], axis=1)
-    fps = None
     lower = [h.lower() for h in header]
-    if "time" in lower:
-        dt = np.diff(values[:, lower.index("time")])
-        if len(dt) and np.all(dt > 0):
-            fps = float(1.0 / np.median(dt))
-    return RawPose(joints, names, fps, meta={"format": "csv"})
+    meta = {"format": "csv"}
+    fps = fps_from_time(values[:, lower.index("time")], meta) if "time" in lower else None
+    return RawPose(joints, names, fps, meta=meta)

@@ -160,7 +160,8 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
         fps = raw.fps
         provenance["fps_from"] = "file"
     else:
-        raise InputError(f"{path}: the file does not say its frame rate; pass --fps")
+        said = raw.meta.get("time_column", "the file does not say its frame rate")
+        raise InputError(f"{path}: {said}; pass --fps")
 
     sources, skeleton_used = _sources(raw, skeleton, path)
     provenance["skeleton"] = skeleton_used
