@@ -260,6 +260,13 @@ def _solver_cell(solver: dict[str, Any] | None) -> str:
     return f"<details><summary>{summary}</summary>{_pairs_table(_flat(solver))}</details>"
 
 
+def _thresholds_text(t: dict[str, float]) -> str:
+    """The metric thresholds in words and units (``Thresholds``' fields)."""
+    return (f"penetration {100 * t['penetration_m']:g} cm below the floor, float {100 * t['float_m']:g} cm above "
+            f"the support, skate {t['skate_speed_mps']:g} m/s, near the floor {100 * t['near_floor_m']:g} cm, "
+            f"friction coefficient {t['friction_mu']:g}")
+
+
 def report_html(doc: dict[str, Any], result: Result) -> str:
     """A one-file page (no scripts, no network): figures of ``result`` (before vs after, truth where
     given), the metrics of ``doc`` per stage with the better value marked, solver statuses and timings,
@@ -282,13 +289,14 @@ def report_html(doc: dict[str, Any], result: Result) -> str:
     facts = [("Input", inp.get("path")),
              ("Frames", f"{inp['frames']} at {inp['fps']:g} fps ({inp['duration_s']:.2f} s)"),
              ("Units / up", f"{inp.get('units')} ({inp.get('units_from')}), {inp.get('up')} ({inp.get('up_from')})"),
-             ("Skeleton", inp.get("skeleton")),
+             ("Skeleton", "the file's joint names" if inp.get("skeleton") == "names" else inp.get("skeleton")),
              ("Synthesized joints", ", ".join(inp.get("synthesized") or []) or "none"),
              ("Root-relative", _root_relative_fact(inp)), ("Body height", f"{inp['body_height_m']:.2f} m"),
              ("Image keypoints", _image_fact(inp, doc["stages"].get("kinematics", {}).get("solver"))),
              ("Mass", f"{doc['mass_kg']:.1f} kg ({doc['mass_source']})"), ("Truth", doc.get("truth") or "none"),
              ("Stages", ", ".join(doc["config"]["stages"])), ("Contacts", doc["config"]["contacts"]["method"]),
              ("refine", f"{doc['refine_version']} (metrics schema {doc['schema_version']}), {doc['created']}")]
+    thresholds = html.escape(_thresholds_text(doc["thresholds"]))
     fact_rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in facts)
     failed = doc.get("failed_stage")
     banner = (f'<p class=fail>Stage <b>{html.escape(failed)}</b> failed; results are from stage '
@@ -315,7 +323,7 @@ figure{{margin:1.5em 0}}figure svg{{max-width:100%;height:auto}}figcaption{{colo
 <table>{fact_rows}</table>
 <h2>At a glance</h2><p class=key>{key}</p>
 {figures}
-<h2>Metrics per stage</h2><p>Better value per row in green. Thresholds: {html.escape(str(doc['thresholds']))}.</p>
+<h2>Metrics per stage</h2><p>Better value per row in green. Thresholds: {thresholds}.</p>
 <table><tr><th>metric</th>{head}</tr>{''.join(rows)}</table>
 <h2>Stages</h2><table><tr><th>stage</th><th>status</th><th>time</th><th>solver</th>
 <th>contact labels / message</th></tr>

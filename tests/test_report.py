@@ -68,6 +68,9 @@ def test_report_keeps_the_table_statuses_and_options(walk, page):
     assert f"{solver['status']}, {solver['iterations']} iterations" in page
     assert "kinematics.sigma_data_m" in page and "dynamics.mu" in page  # the options used
     assert str(SAMPLES / "walk_noisy_world.npz") in page
+    assert "Thresholds: penetration 2 cm below the floor, float 3 cm above the support, skate 0.1 m/s" in page
+    assert "{&#x27;penetration_m" not in page  # in words, not as a dict (the options table lists the fields)
+    assert "<td>the file&#x27;s joint names</td>" in page
 
 
 def test_frame_errors_are_the_terms_of_w_mpjpe(walk):
