@@ -324,17 +324,17 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
 
 def format_table(metrics: dict[str, dict]) -> str:
-    """Plain-text table: one row per figure, one column per stage."""
+    """Plain-text table: one row per figure, one column per stage, the figure's unit last."""
     from .report import METRICS
 
     stages = list(metrics)
-    lines = [f"{'figure':<34}" + "".join(f"{s:>14}" for s in stages)]
-    for key, (label, _unit, _better) in METRICS.items():
+    lines = [f"{'figure':<34}" + "".join(f"{s:>14}" for s in stages) + "  unit"]
+    for key, (label, unit, _better) in METRICS.items():
         vals = [metrics[s].get(key) for s in stages]
         if all(v is None or v != v for v in vals):
             continue
         cells = "".join(f"{'–':>14}" if v is None or v != v else f"{v:>14.2f}" for v in vals)
-        lines.append(f"{label[:33]:<34}{cells}")
+        lines.append(f"{label[:33]:<34}{cells}  {unit}")
     lines += [f"contact labels ({s}): {metrics[s]['contact_labels']}" for s in stages]
     return "\n".join(lines)
 

@@ -122,6 +122,7 @@ def test_metrics_command_prints_and_writes_json(tmp_path, capsys):
     assert code == 0
     printed = capsys.readouterr().out
     assert "Penetration" in printed and "W-MPJPE" in printed
+    assert "mm, one rigid alignment" in printed  # each figure with its unit
     doc = json.loads(out.read_text())
     assert doc["metrics"]["w_mpjpe_mm"] > 10 and doc["mass_kg"] == pytest.approx(72.6)
 
