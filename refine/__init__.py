@@ -4,6 +4,7 @@ Typical use::
 
     import refine
     motion = refine.load("walk.c3d")             # any format, any common skeleton -> metres, +Z up
+    motion = refine.from_arrays(xyz, fps=30, skeleton="mediapipe33")  # arrays in memory, read the same way
     result = refine.run(motion)                  # contacts -> kinematics -> dynamics
     refine.save(result, "out/")                  # result.npz, metrics.json, report.html
 """
@@ -21,7 +22,7 @@ from .config import LoadConfig, RunConfig, load_config
 from .contacts.stage import ContactsConfig, detect_contacts
 from .dynamics import DynamicFit, DynamicsConfig, fit_dynamics
 from .errors import InputError, RefineError, StageError
-from .io import load
+from .io import from_arrays, load
 from .kinematics import KinematicFit, KinematicsConfig, fit_kinematics
 from .metrics import load_truth
 from .motion import Motion
@@ -30,4 +31,4 @@ from .save import save
 
 __all__ = ["ContactsConfig", "DynamicFit", "DynamicsConfig", "InputError", "KinematicFit", "KinematicsConfig",
            "LoadConfig", "Motion", "RefineError", "Result", "RunConfig", "StageError", "__version__", "detect_contacts",
-           "fit_dynamics", "fit_kinematics", "load", "load_config", "load_truth", "run", "save"]
+           "fit_dynamics", "fit_kinematics", "from_arrays", "load", "load_config", "load_truth", "run", "save"]

@@ -195,6 +195,23 @@ def test_a_path_whose_feet_never_stop_is_dropped_unless_kept():
         motion_from_raw(_walk_with_path_offset(still), global_path="sometimes")
 
 
+def test_arrays_in_memory_are_read_as_a_file_is():
+    """The sample walk's joints in millimetres with Y up (x, z, -y), named: the same Motion as the file; a
+    missing rate or name, or an unknown array, is an error naming the argument to pass."""
+    d = np.load(WALK)
+    names = [str(n) for n in d["joint_names"]]
+    moved = d["joints"][..., [0, 2, 1]] * [1.0, 1.0, -1.0] * 1000.0
+    m = refine.from_arrays(moved, fps=60.0, joint_names=names)
+    assert (m.source["units"], m.source["up"]) == ("mm", "+y")
+    np.testing.assert_allclose(m.joints, refine.load(WALK).joints, atol=1e-9)
+    with pytest.raises(InputError, match=r"pass fps=$"):
+        refine.from_arrays(moved, joint_names=names)
+    with pytest.raises(InputError, match=r"perhaps skeleton=evalpack19\); pass skeleton=NAME or joint_names="):
+        refine.from_arrays(moved, fps=60.0)
+    with pytest.raises(InputError, match="unknown array"):
+        refine.from_arrays(moved, fps=60.0, joint_names=names, keypoints=np.zeros(3))
+
+
 def test_csv_and_json_round_trip(tmp_path):
     """Joints and frame rate come back (the CSV's rate from its time column, written to 6 decimals: 60 fps, where
     1 / its median step read 59.9988)."""

@@ -2,6 +2,6 @@
 
 from . import arrays, bvh, c3d, csvfile, trc  # noqa: F401  (importing registers the readers)
 from .base import READERS, RawPose, read_raw, reader
-from .load import load, motion_from_raw
+from .load import from_arrays, load, motion_from_raw
 
-__all__ = ["READERS", "RawPose", "load", "motion_from_raw", "read_raw", "reader"]
+__all__ = ["READERS", "RawPose", "from_arrays", "load", "motion_from_raw", "read_raw", "reader"]

@@ -13,6 +13,8 @@ The one path every reader's output takes (DESIGN 2)::
 from __future__ import annotations
 
 import logging
+import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,7 @@ from ..inference import (
 from ..motion import MIN_FRAMES, Motion, estimate_height
 from ..skeletons import CANONICAL_JOINTS, Source, get_preset, resolve_names
 from ..synthesis import synthesize_missing
+from .arrays import EXTRA_KEYS
 from .base import RawPose, read_raw
 
 log = logging.getLogger(__name__)
@@ -258,3 +261,28 @@ def load(path: str | Path, skeleton: str | None = None, fps: float | None = None
     """
     return motion_from_raw(read_raw(path), path, skeleton=skeleton, fps=fps, up=up, units=units,
                            max_gap_s=max_gap_s, global_path=global_path, intrinsics=intrinsics)
+
+
+def from_arrays(joints: np.ndarray, fps: float | None = None, joint_names: Sequence[str] | None = None,
+                skeleton: str | None = None, confidence: np.ndarray | None = None, up: str | None = None,
+                units: str | float | None = None, max_gap_s: float = 0.25, global_path: str | None = None,
+                intrinsics: tuple[float, ...] | None = None, **extras: np.ndarray) -> Motion:
+    """A Motion from arrays in memory (an estimator's output in a script), read as :func:`load` reads a file:
+    ``joints`` (T, J, 3) in any units and axes, named by ``joint_names`` or ordered as ``skeleton``; what is not
+    given is inferred (units, up) or an InputError naming the argument (``fps``). ``extras``: per-frame arrays a
+    file may carry, e.g. ``image_keypoints`` (T, J, 2) with ``image_size``."""
+    unknown = sorted(set(extras) - set(EXTRA_KEYS))
+    if unknown:
+        raise InputError(f"from_arrays: unknown array(s) {', '.join(unknown)}; it takes {', '.join(EXTRA_KEYS)}")
+    raw = RawPose(np.asarray(joints, dtype=np.float64), None if joint_names is None else list(joint_names),
+                  confidence=None if confidence is None else np.asarray(confidence, dtype=np.float64),
+                  extras={k: np.asarray(v) for k, v in extras.items()}, meta={"format": "arrays"})
+    try:
+        return motion_from_raw(raw, "<arrays>", skeleton=skeleton, fps=fps, up=up, units=units, max_gap_s=max_gap_s,
+                               global_path=global_path, intrinsics=intrinsics)
+    except InputError as exc:  # the loader names command-line flags and a file: here they are arguments
+        message = re.sub(r"--([a-z-]+)(?: ([\w.]+))?", lambda m: f"{m.group(1).replace('-', '_')}={m.group(2) or ''}",
+                         str(exc))
+        message = message.replace("or add a 'joint_names' array", "or joint_names=")
+        raise InputError(message.replace("<arrays>: ", "").replace("the file", "the input")) from None
+
