@@ -63,6 +63,11 @@ class Motion:
         self.validate()
 
     # ----------------------------------------------------------------------------------------------
+    def __repr__(self) -> str:
+        kind = "root-relative" if self.root_relative else "with its path"
+        return (f"Motion({self.n_frames} frames at {self.fps:g} fps ({self.duration:.2f} s), {len(self.joint_names)} "
+                f"joints, {kind}, height {self.body_height():.2f} m)")
+
     def validate(self) -> None:
         """Raise :class:`InputError` with a fix-it hint unless the motion is usable."""
         j = self.joints

@@ -44,6 +44,9 @@ class StageOutput:
     force_points: np.ndarray | None = None  # where each force acts; None: at the motion's contact points
     solver: dict[str, Any] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        return f"StageOutput({self.name}: {self.motion!r}, {'forces' if self.forces is not None else 'no forces'})"
+
 
 @dataclass(frozen=True)
 class StageReport:
@@ -71,6 +74,10 @@ class Result:
     mass_source: str
     metrics: dict[str, dict[str, Any]]
     truth: Truth | None = None
+
+    def __repr__(self) -> str:
+        stages = ", ".join(f"{r.name} {r.status}" for r in self.reports)
+        return f"Result({self.input!r}; {stages}; final: {self.final.name}; mass {self.mass:.1f} kg)"
 
     @property
     def final(self) -> StageOutput:

@@ -73,6 +73,16 @@ def test_report_keeps_the_table_statuses_and_options(walk, page):
     assert "<td>the file&#x27;s joint names</td>" in page
 
 
+def test_results_print_as_one_readable_line_not_their_arrays(walk):
+    """In a notebook a Result, a stage's output, a Motion and a contact schedule show what they are (a Result's
+    default dataclass repr was 50 kB of arrays)."""
+    for obj, needle in ((walk, "dynamics ok; final: dynamics"), (walk.final, "dynamics: Motion(151 frames"),
+                        (walk.input, "151 frames at 60 fps (2.52 s), 19 joints, with its path"),
+                        (walk.final.contacts, "151 frames in contact: l_heel")):
+        text = repr(obj)
+        assert needle in text and len(text) < 400 and "array(" not in text, text
+
+
 def test_frame_errors_are_the_terms_of_w_mpjpe(walk):
     for out in walk.outputs:
         err = frame_errors(out.motion, walk.truth)

@@ -29,6 +29,10 @@ class ContactSchedule:
             raise ValueError(f"contact labels must be (T, 4), got {labels.shape}")
         object.__setattr__(self, "labels", labels)
 
+    def __repr__(self) -> str:
+        share = ", ".join(f"{n} {100 * v:.0f} %" for n, v in zip(self.names, self.labels.mean(axis=0), strict=True))
+        return f"ContactSchedule({len(self.labels)} frames in contact: {share}; {self.source})"
+
     @property
     def feet(self) -> np.ndarray:
         """(T, 2) foot-level contact [left, right]: heel or toe."""

@@ -49,6 +49,15 @@ class DynamicFit:
     floor: Floor
     report: dict[str, Any]
 
+    def __repr__(self) -> str:
+        return (f"DynamicFit({self.motion!r}, {self.report.get('status')} after {self.report.get('iterations')} "
+                f"iterations, {self.report.get('seconds', 0):.2f} s, peak force {self._peak_bw():.2f} body weights)")
+
+    def _peak_bw(self) -> float:
+        mass = self.report.get("mass_kg")
+        total = self.forces[..., 2].sum(axis=1).max() if self.forces.size else 0.0
+        return float(total / (9.81 * mass)) if mass else float("nan")
+
 
 def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = None, mass: float = 70.0,
                  sex: str = "male") -> DynamicFit:
@@ -100,6 +109,7 @@ def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = No
     report = {"status": sol.report["status"], "iterations": first["iterations"], "objective": sol.report["objective"],
               "windows": first.get("windows", 1), "window_frames": first.get("window_frames", ref.n_frames),
               "input_precision": "precise" if precise else "estimated", "com_sigma_m": config.com_sigma_m,
+              "mass_kg": mass,
               "costs": sol.report["costs"], "variables": first["variables"], "constraints": first["constraints"],
               "build_seconds": problem.build_seconds, "solve_seconds": first["seconds"],
               "timing_moves": moves, "timing_rounds": len({m["round"] for m in moves}),

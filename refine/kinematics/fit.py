@@ -42,6 +42,11 @@ class KinematicFit:
     contacts: ContactSchedule
     report: dict[str, Any]
 
+    def __repr__(self) -> str:
+        return (f"KinematicFit({self.motion!r}, {self.report.get('status')} in {self.report.get('seconds', 0):.2f} s, "
+                f"floor tilt {self.floor.tilt_deg():.2f} deg, {len(self.floor.levels)} raised level(s), "
+                f"{self.report.get('contacts_dropped', 0)} contact labels dropped)")
+
 
 def _floor_from(x: np.ndarray, contacts: np.ndarray, prior_up: np.ndarray | None = None) -> Floor:
     """The floor (and raised levels, :func:`refine.floor.fit_floor`) under the planted points of x; tilted
