@@ -281,8 +281,8 @@ def from_arrays(joints: np.ndarray, fps: float | None = None, joint_names: Seque
         return motion_from_raw(raw, "<arrays>", skeleton=skeleton, fps=fps, up=up, units=units, max_gap_s=max_gap_s,
                                global_path=global_path, intrinsics=intrinsics)
     except InputError as exc:  # the loader names command-line flags and a file: here they are arguments
-        message = re.sub(r"--([a-z-]+)(?: ([\w.]+))?", lambda m: f"{m.group(1).replace('-', '_')}={m.group(2) or ''}",
+        value = r"(?: ([A-Z]+|\w*\d[\w.]*|[+-][xyz]|m|cm|mm|inch|keep|drop)\b)?"  # a value: NAME, mediapipe33, mm, +y
+        message = re.sub(r"--([a-z-]+)" + value, lambda m: f"{m.group(1).replace('-', '_')}={m.group(2) or ''}",
                          str(exc))
         message = message.replace("or add a 'joint_names' array", "or joint_names=")
         raise InputError(message.replace("<arrays>: ", "").replace("the file", "the input")) from None
-
