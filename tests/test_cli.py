@@ -26,6 +26,8 @@ def _bad_files() -> dict[str, tuple[dict | bytes, str]]:
     nan = dict(w, joints=np.full_like(w["joints"], np.nan))
     short = dict(w, joints=w["joints"][:5])
     flat = dict(w, joints=w["joints"].reshape(len(w["joints"]), -1))
+    two_people = dict(w, joints=np.stack([w["joints"], w["joints"]], axis=1))
+    transposed = dict(w, joints=np.transpose(w["joints"], (1, 0, 2)))
     names = dict(w, joint_names=np.array([f"marker{i}" for i in range(19)]))
     nofps = {k: v for k, v in w.items() if k != "fps"}
     inf_fps = dict(w, fps=np.float64(np.inf))
@@ -37,7 +39,9 @@ def _bad_files() -> dict[str, tuple[dict | bytes, str]]:
     return {
         "all_nan": (nan, "NaN"),
         "few_frames": (short, "at least 10"),
-        "wrong_shape": (flat, "shape"),
+        "wrong_shape": (flat, "reshape it to (151, 19, 3)"),
+        "two_people": (two_people, "looks like 2 people"),
+        "transposed": (transposed, "transpose it to (151, 19, 3)"),
         "unknown_names": (names, "--skeleton"),
         "missing_fps": (nofps, "--fps"),
         "non_finite_fps": (inf_fps, "--fps"),

@@ -26,6 +26,16 @@ def _scalar(value: Any) -> Any:
     return arr.item() if arr.ndim == 0 else value
 
 
+def _shape_hint(shape: tuple[int, ...]) -> str:
+    """What a joints array of the wrong shape probably holds: several people, or coordinates flattened."""
+    if len(shape) == 4 and shape[3] == 3:
+        return (f": that looks like {shape[1]} people (frames, people, joints, 3); refine refines one person at a "
+                "time, so save each as its own file (joints[:, k])")
+    if len(shape) == 2 and shape[1] % 3 == 0:
+        return f": if that is x, y, z per joint, reshape it to {shape[0], shape[1] // 3, 3}"
+    return ""
+
+
 def raw_from_mapping(data: dict[str, Any], path: Path, fmt: str) -> RawPose:
     """Build a RawPose from a dict of arrays, checking shapes and types."""
     if "joints" not in data:
@@ -35,12 +45,16 @@ def raw_from_mapping(data: dict[str, Any], path: Path, fmt: str) -> RawPose:
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: 'joints' is not a numeric array ({exc})") from None
     if joints.ndim != 3 or joints.shape[2] != 3:
-        raise InputError(f"{path}: 'joints' must have shape (frames, joints, 3), got {joints.shape}")
+        raise InputError(f"{path}: 'joints' must have shape (frames, joints, 3), got {joints.shape}"
+                         f"{_shape_hint(joints.shape)}")
     names = None
     if "joint_names" in data:
         names = [str(n) for n in np.asarray(data["joint_names"]).ravel()]
         if len(names) != joints.shape[1]:
-            raise InputError(f"{path}: {len(names)} joint_names for {joints.shape[1]} joints")
+            transposed = len(names) == joints.shape[0]
+            raise InputError(f"{path}: {len(names)} joint_names for {joints.shape[1]} joints" + (
+                f": the array looks like (joints, frames, 3); transpose it to {joints.shape[1], joints.shape[0], 3}"
+                if transposed else ""))
     fps = None
     if "fps" in data:
         try:
