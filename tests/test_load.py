@@ -210,6 +210,8 @@ def test_arrays_in_memory_are_read_as_a_file_is():
         refine.from_arrays(moved, fps=60.0)
     with pytest.raises(InputError, match="unknown array"):
         refine.from_arrays(moved, fps=60.0, joint_names=names, keypoints=np.zeros(3))
+    with pytest.raises(InputError, match=r"^'joints' must have shape .* looks like 2 people"):  # a file's checks
+        refine.from_arrays(np.stack([moved, moved], axis=1), fps=60.0, joint_names=names)
 
 
 def test_csv_and_json_round_trip(tmp_path):

@@ -34,7 +34,7 @@ from ..inference import (
 from ..motion import MIN_FRAMES, Motion, estimate_height
 from ..skeletons import CANONICAL_JOINTS, Source, get_preset, resolve_names
 from ..synthesis import synthesize_missing
-from .arrays import EXTRA_KEYS
+from .arrays import EXTRA_KEYS, raw_from_mapping
 from .base import RawPose, read_raw
 
 log = logging.getLogger(__name__)
@@ -274,10 +274,9 @@ def from_arrays(joints: np.ndarray, fps: float | None = None, joint_names: Seque
     unknown = sorted(set(extras) - set(EXTRA_KEYS))
     if unknown:
         raise InputError(f"from_arrays: unknown array(s) {', '.join(unknown)}; it takes {', '.join(EXTRA_KEYS)}")
-    raw = RawPose(np.asarray(joints, dtype=np.float64), None if joint_names is None else list(joint_names),
-                  confidence=None if confidence is None else np.asarray(confidence, dtype=np.float64),
-                  extras={k: np.asarray(v) for k, v in extras.items()}, meta={"format": "arrays"})
-    try:
+    given = {"joints": joints, "joint_names": joint_names, "confidence": confidence, **extras}
+    try:  # the checks of a file's arrays (shapes, with what a wrong one probably holds), then the loader's
+        raw = raw_from_mapping({k: v for k, v in given.items() if v is not None}, Path("<arrays>"), "arrays")
         return motion_from_raw(raw, "<arrays>", skeleton=skeleton, fps=fps, up=up, units=units, max_gap_s=max_gap_s,
                                global_path=global_path, intrinsics=intrinsics)
     except InputError as exc:  # the loader names command-line flags and a file: here they are arguments
