@@ -214,6 +214,23 @@ def test_arrays_in_memory_are_read_as_a_file_is():
         refine.from_arrays(np.stack([moved, moved], axis=1), fps=60.0, joint_names=names)
 
 
+def test_frames_an_estimator_filled_with_zeros_are_missing_not_a_pose(caplog):
+    """MediaPipe-style 'no detection' frames saved as zeros: every joint on one point. Three of them are
+    interpolated from their neighbours (within 2 cm of the sample's own joints there), a second of them refused as
+    a long gap; the input's other frames are untouched."""
+    d = np.load(WALK)
+    names = [str(n) for n in d["joint_names"]]
+    zeroed = d["joints"].copy()
+    zeroed[30:33] = 0.0
+    m = refine.from_arrays(zeroed, fps=60.0, joint_names=names)
+    assert m.source["collapsed_frames"] == [30, 31, 32] and "every joint on one point (30-32)" in caplog.text
+    assert np.abs(m.joints[30:33] - refine.load(WALK).joints[30:33]).max() < 0.02
+    np.testing.assert_array_equal(m.joints[:30], refine.load(WALK).joints[:30])
+    zeroed[30:90] = 0.0
+    with pytest.raises(InputError, match="missing for 60 frames"):
+        refine.from_arrays(zeroed, fps=60.0, joint_names=names)
+
+
 def test_csv_and_json_round_trip(tmp_path):
     """Joints and frame rate come back (the CSV's rate from its time column, written to 6 decimals: 60 fps, where
     1 / its median step read 59.9988)."""

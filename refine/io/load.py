@@ -12,6 +12,7 @@ The one path every reader's output takes (DESIGN 2)::
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 from collections.abc import Sequence
@@ -138,6 +139,38 @@ def _intrinsics(raw: RawPose, flag: tuple[float, ...] | None, image: np.ndarray 
     return k, "flag" if flag is not None else "file"
 
 
+def _collapsed_frames_missing(raw: RawPose, path: Path, provenance: dict) -> RawPose:
+    """``raw`` with the frames whose joints all stand on one point made missing (NaN): an estimator's fill for a
+    frame where it detected nobody (MediaPipe's landmarks saved as zeros). Gap repair then interpolates them
+    where short and refuses them where long, as for any missing joint."""
+    j = raw.joints
+    finite = np.isfinite(j).all(axis=2)
+    count = finite.sum(axis=1)
+    x = np.where(finite[..., None], j, 0.0)
+    centre = x.sum(axis=1, keepdims=True) / np.maximum(count, 1)[:, None, None]
+    spread = np.max(np.abs(x - centre), axis=(1, 2), initial=0.0, where=finite[..., None])
+    collapsed = (count >= 2) & (spread <= 1e-9 * (1.0 + np.max(np.abs(x), initial=0.0)))
+    if not collapsed.any():
+        return raw
+    frames = np.flatnonzero(collapsed)
+    log.warning("%s: %d frame(s) have every joint on one point (%s): no detection there; taken as missing",
+                path.name, len(frames), _frame_list(frames))
+    provenance["collapsed_frames"] = frames.tolist()
+    joints = j.copy()
+    joints[collapsed] = np.nan
+    return dataclasses.replace(raw, joints=joints)
+
+
+def _frame_list(frames: np.ndarray) -> str:
+    """'30-32, 50' for frames (ascending)."""
+    runs, start = [], frames[0]
+    for a, b in zip(frames, np.append(frames[1:], -1), strict=True):
+        if b != a + 1:
+            runs.append(f"{start}-{a}" if a > start else f"{a}")
+            start = b
+    return ", ".join(runs[:5]) + (", ..." if len(runs) > 5 else "")
+
+
 def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: str | None = None,
                     fps: float | None = None, up: str | None = None, units: str | float | None = None,
                     max_gap_s: float = 0.25, global_path: str | None = None,
@@ -166,6 +199,7 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
         said = raw.meta.get("time_column", "the file does not say its frame rate")
         raise InputError(f"{path}: {said}; pass --fps")
 
+    raw = _collapsed_frames_missing(raw, path, provenance)
     sources, skeleton_used = _sources(raw, skeleton, path)
     provenance["skeleton"] = skeleton_used
     image = _image_joints(raw, sources)
