@@ -226,6 +226,11 @@ def test_frames_an_estimator_filled_with_zeros_are_missing_not_a_pose(caplog):
     assert m.source["collapsed_frames"] == [30, 31, 32] and "every joint on one point (30-32)" in caplog.text
     assert np.abs(m.joints[30:33] - refine.load(WALK).joints[30:33]).max() < 0.02
     np.testing.assert_array_equal(m.joints[:30], refine.load(WALK).joints[:30])
+    pixels = np.full(zeroed.shape[:2] + (2,), 300.0)
+    pixels[30:33] = 0.0  # the same frames' keypoints are the same fill
+    m = refine.from_arrays(zeroed, fps=60.0, joint_names=names, image_keypoints=pixels,
+                           image_size=np.array([640, 480]), intrinsics=())
+    np.testing.assert_allclose(m.extras["image_joints"][30:33], 300.0)
     zeroed[30:90] = 0.0
     with pytest.raises(InputError, match="missing for 60 frames"):
         refine.from_arrays(zeroed, fps=60.0, joint_names=names)

@@ -140,9 +140,9 @@ def _intrinsics(raw: RawPose, flag: tuple[float, ...] | None, image: np.ndarray 
 
 
 def _collapsed_frames_missing(raw: RawPose, path: Path, provenance: dict) -> RawPose:
-    """``raw`` with the frames whose joints all stand on one point made missing (NaN): an estimator's fill for a
-    frame where it detected nobody (MediaPipe's landmarks saved as zeros). Gap repair then interpolates them
-    where short and refuses them where long, as for any missing joint."""
+    """``raw`` with the frames whose joints all stand on one point made missing (NaN), their image keypoints too:
+    an estimator's fill for a frame where it detected nobody (MediaPipe's landmarks saved as zeros). Gap repair
+    then interpolates them where short and refuses them where long, as for any missing joint."""
     j = raw.joints
     finite = np.isfinite(j).all(axis=2)
     count = finite.sum(axis=1)
@@ -158,7 +158,11 @@ def _collapsed_frames_missing(raw: RawPose, path: Path, provenance: dict) -> Raw
     provenance["collapsed_frames"] = frames.tolist()
     joints = j.copy()
     joints[collapsed] = np.nan
-    return dataclasses.replace(raw, joints=joints)
+    extras = dict(raw.extras)
+    image = extras.get("image_keypoints")
+    if image is not None and len(image) == len(j):  # that frame's keypoints are the same fill
+        extras["image_keypoints"] = np.where(collapsed[:, None, None], np.nan, np.asarray(image, dtype=np.float64))
+    return dataclasses.replace(raw, joints=joints, extras=extras)
 
 
 def _frame_list(frames: np.ndarray) -> str:
