@@ -58,10 +58,9 @@ def _figure(rows: int, cols: int = 1, height: float | None = None, **kw) -> tupl
 
 
 def _shade(ax: Axes, time: np.ndarray, mask: np.ndarray, label: str | None = None) -> None:
-    """Grey background where ``mask`` (T,) is true, each run of frames one rectangle (half a frame past its ends)."""
-    dt = float(time[1] - time[0]) if len(time) > 1 else 1.0
-    for k, (a, n) in enumerate(_runs(np.asarray(mask, bool))):
-        ax.axvspan(time[a] - dt / 2, time[a] + (n - 0.5) * dt, color=STANCE, lw=0, label=None if k else label)
+    """Grey background where ``mask`` (T,) is true, each run of frames one rectangle (:func:`_spans`)."""
+    for k, (x0, width) in enumerate(_spans(time, mask)):
+        ax.axvspan(x0, x0 + width, color=STANCE, lw=0, label=None if k else label)
 
 
 def _decimated(x: np.ndarray, y: np.ndarray, limit: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -201,6 +200,12 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b - a)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
+def _spans(time: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """(start, width) in seconds of each run of True in ``mask``, half a frame past its first and last frame."""
+    dt = float(time[1] - time[0]) if len(time) > 1 else 1.0
+    return [(time[a] - dt / 2, n * dt) for a, n in _runs(np.asarray(mask, bool))]
+
+
 @_styled
 def contact_timeline(time: np.ndarray, rows: Sequence[tuple[str, np.ndarray, str]]) -> str:
     """One bar row per (label, mask (T,), colour), top to bottom: where each says 'in contact'."""
@@ -208,8 +213,7 @@ def contact_timeline(time: np.ndarray, rows: Sequence[tuple[str, np.ndarray, str
     ax = axes[0, 0]
     dt = float(time[1] - time[0]) if len(time) > 1 else 1.0
     for i, (_, mask, color) in enumerate(rows):
-        spans = [(time[a] - dt / 2, n * dt) for a, n in _runs(np.asarray(mask, bool))]
-        ax.broken_barh(spans, (len(rows) - 1 - i - 0.4, 0.8), color=color)
+        ax.broken_barh(_spans(time, mask), (len(rows) - 1 - i - 0.4, 0.8), color=color)
     ax.set_yticks(range(len(rows)), [r[0] for r in reversed(rows)])
     ax.set_xlim(time[0] - dt / 2, time[-1] + dt / 2)
     ax.set_xlabel("time (s)")

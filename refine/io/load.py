@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..gaps import repair_gaps
+from ..gaps import nan_runs, repair_gaps
 from ..inference import (
     MAX_STILL_FOOT_SPEED,
     check_height,
@@ -153,8 +153,9 @@ def _collapsed_frames_missing(raw: RawPose, path: Path, provenance: dict) -> Raw
     if not collapsed.any():
         return raw
     frames = np.flatnonzero(collapsed)
+    runs = [f"{a}-{b - 1}" if b - a > 1 else f"{a}" for a, b in nan_runs(collapsed)]
     log.warning("%s: %d frame(s) have every joint on one point (%s): no detection there; taken as missing",
-                path.name, len(frames), _frame_list(frames))
+                path.name, len(frames), ", ".join(runs[:5]) + (", ..." if len(runs) > 5 else ""))
     provenance["collapsed_frames"] = frames.tolist()
     joints = j.copy()
     joints[collapsed] = np.nan
@@ -163,16 +164,6 @@ def _collapsed_frames_missing(raw: RawPose, path: Path, provenance: dict) -> Raw
     if image is not None and len(image) == len(j):  # that frame's keypoints are the same fill
         extras["image_keypoints"] = np.where(collapsed[:, None, None], np.nan, np.asarray(image, dtype=np.float64))
     return dataclasses.replace(raw, joints=joints, extras=extras)
-
-
-def _frame_list(frames: np.ndarray) -> str:
-    """'30-32, 50' for frames (ascending)."""
-    runs, start = [], frames[0]
-    for a, b in zip(frames, np.append(frames[1:], -1), strict=True):
-        if b != a + 1:
-            runs.append(f"{start}-{a}" if a > start else f"{a}")
-            start = b
-    return ", ".join(runs[:5]) + (", ..." if len(runs) > 5 else "")
 
 
 def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: str | None = None,
