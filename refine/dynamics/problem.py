@@ -114,12 +114,16 @@ class Problem:
         # delta 1.5-fold per failed factorization instead of 8-fold: a start far from the solution (a kick whose
         # kinematic COM swings 1 g sideways over one foot, beyond friction) then keeps its steps (bandai_kick
         # 124 -> 68 iterations, 0.37 -> 0.19 s/s; 2-fold: 95); the other 45 files of ../shared/data need no such
-        # correction and solve in the same iterations to the same objectives.
+        # correction and solve in the same iterations to the same objectives. MUMPS's workspace is 1.5x its estimate,
+        # not 11x: a workspace that large is fresh pages from the kernel at every factorization (the rajagopal walk
+        # tiled to 30 s: 1.1-1.3 s of system time -> 0.2 s of 8.7 s, the same 65 iterations and objectives; on the
+        # 28 forceplate and mocap_clean files the same iterations and objectives). IPOPT doubles it where MUMPS asks.
         opts = {"ipopt": {"print_level": 0, "max_iter": config.max_iterations, "tol": config.tolerance,
                           "linear_solver": "mumps", "hessian_approximation": "exact", "sb": "yes",
                           "mu_strategy": "monotone", "mu_init": 1e-3, "mumps_pivot_order": 0,
                           "mumps_scaling": 0, "mumps_permuting_scaling": 0, "fast_step_computation": "yes",
-                          "constr_mult_init_max": 0.0, "bound_mult_init_val": 0.1, "perturb_inc_fact": 1.5},
+                          "constr_mult_init_max": 0.0, "bound_mult_init_val": 0.1, "perturb_inc_fact": 1.5,
+                          "mumps_mem_percent": 50},
                 **d.functions, "calc_lam_p": False, "no_nlp_grad": True, "print_time": False}
         self.solver = ca.nlpsol("dynamics", "ipopt", {"x": d.x, "p": d.p, "f": d.f, "g": d.g}, opts)
         self.build_seconds = time.perf_counter() - t0
