@@ -324,8 +324,9 @@ def test_a_standing_foot_is_carried_whole_onto_its_optimized_points():
 
 def test_the_final_com_keeps_a_precise_body_and_falls_freely_in_flight():
     """The recovery's COM goal c* + g: an estimate goes all the way onto the optimized COM; a precise body keeps
-    the share 1 - k of its offset in stance, never more than gap_max_m, and in flight the gap is smoothed so
-    the joints' own COM falls as freely as the optimized one."""
+    the share 1 - k of its offset's slow course in stance, never more than gap_max_m; in flight the gap is smoothed
+    so the joints' own COM falls as freely as the optimized one, and nowhere does it jump (where the flight's
+    smoothing met the stance it once accelerated at 17 m/s^2 here)."""
     config = DynamicsConfig()
     assert pull(0.025, config) > 0.95 and pull(0.003, config) < 0.3  # a monocular estimate, a capture
     T = 200
@@ -333,17 +334,20 @@ def test_the_final_com_keeps_a_precise_body_and_falls_freely_in_flight():
     flight = (t > 0.8) & (t < 1.2)
     com_opt = np.stack([t, 0 * t, 1.0 + 0.1 * np.sin(t)], axis=1)
     offset = np.zeros((T, 3))
-    offset[:, 0] = 0.004 * np.sin(2 * np.pi * 1.5 * t) + 0.0005 * np.sin(2 * np.pi * 20 * t)  # slow + jitter
+    slow = 0.004 * np.sin(2 * np.pi * 1.5 * t)
+    offset[:, 0] = slow + 0.0005 * np.sin(2 * np.pi * 20 * t)  # slow + jitter
     offset[:, 1] = np.where(t > 1.6, 0.05, 0.0)  # a 5 cm disagreement at the end
     k = 0.2
     np.testing.assert_array_equal(com_goal(com_opt + offset, com_opt, FPS, 1.0, flight, config), com_opt)
     gap = com_goal(com_opt + offset, com_opt, FPS, k, flight, config) - com_opt
-    stance = ~np.convolve(flight, np.ones(5), "same").astype(bool) & (t < 1.6)  # 3+ frames off the flight
-    np.testing.assert_allclose(gap[stance, 0], (1 - k) * offset[stance, 0], atol=2e-4)
+    stance = ~np.convolve(flight, np.ones(41), "same").astype(bool) & (t < 1.5)  # 0.2 s+ off flight and step
+    np.testing.assert_allclose(gap[stance, 0], (1 - k) * slow[stance], atol=3e-4)
     assert np.linalg.norm(gap, axis=1).max() <= config.gap_max_m + 1e-12
     assert np.linalg.norm(gap[t > 1.7], axis=1).min() > 0.9 * config.gap_max_m  # held at the bound
     acc = lambda x: np.abs(np.diff(x, 2, axis=0))[flight[1:-1]].max() * FPS**2  # noqa: E731
     assert acc(gap[:, 0]) < 0.3 * acc((1 - k) * offset[:, 0])  # the jitter's 20 Hz acceleration is gone in flight
+    everywhere = np.abs(np.diff(gap, 2, axis=0)).max() * FPS**2
+    assert everywhere < 0.5 * config.gap_accel_stance_sigma_mps2  # no jump at the flight's edges
 
 
 def test_a_precise_capture_keeps_its_joints(tmp_path):

@@ -103,6 +103,12 @@ class DynamicsConfig:
     gap_accel_sigma_mps2 : in flight the second difference of that gap costs as much at this acceleration as a
         gap of body_com_sigma_m: the joints' own COM falls freely as the optimized one does (0.5 m/s^2 = 5 % of
         body weight).
+    gap_accel_stance_sigma_mps2 : the same in stance, looser: the final joints' implied forces stay within about
+        this of the written ones (5 m/s^2 = 50 % of body weight). Without it they jumped where a flight's smoothing
+        met the stance: the joints' peak implied GRF on opencap DJ1 820 % of body weight (282 % with it, 295 % after
+        the kinematic stage). On the 32 force-plate files the joints' implied force differs from the written one by
+        2.0 % of body weight mean instead of 5.3 %, W-MPJPE within 0.11 mm; on 11 mocap_clean clips 9.8 % instead
+        of 20 %, W-MPJPE up to 0.8 mm more.
     window_s : the longest motion solved as one NLP, s; longer inputs are solved in windows of this
         length, one after the other, each starting from the previous one's solution at the seam
         (:mod:`refine.dynamics.windows`): cost linear in length, memory bounded.
@@ -141,6 +147,7 @@ class DynamicsConfig:
     body_com_sigma_m: float = 0.005
     gap_max_m: float = 0.008
     gap_accel_sigma_mps2: float = 0.5
+    gap_accel_stance_sigma_mps2: float = 5.0
     window_s: float = 10.0
     overlap_s: float = 1.0
 

@@ -6,9 +6,10 @@
    puts the COM of a given pose a few mm off the person's, :attr:`DynamicsConfig.body_com_sigma_m`). The body
    goes the share k = sigma_x^2 / (sigma_x^2 + sigma_b^2) of the way to the optimized orientation, its standing
    points and its COM keep the share 1 - k of their offsets from the optimized ones, never more than
-   ``gap_max_m`` (:func:`bounded`), and in flight the COM's gap is smoothed so that the joints' own COM falls as
-   freely as the optimized one (:func:`com_goal`): an estimate moves nearly all the way, a precise capture
-   keeps its own body within a few mm of the optimized trajectory.
+   ``gap_max_m`` (:func:`bounded`), and the COM's gap is smoothed so that the joints' own COM falls as freely
+   as the optimized one in flight and accelerates as it does within a looser bound in stance (:func:`com_goal`):
+   an estimate moves nearly all the way, a precise capture keeps its own body within a few mm of the optimized
+   trajectory.
 1. Target pose per frame: the kinematic pose turned by k theta_t about its COM and carried onto the goal
    c*_t + g_t, y_t = c*_t + g_t + R(k theta_t) (x_k,t - c_k,t) (a rigid motion of a constant-length skeleton,
    so still a valid pose); standing contact points are replaced by their goals near the optimized ones p*, and
@@ -106,13 +107,15 @@ def bounded(v: np.ndarray, bound: float) -> np.ndarray:
 def com_goal(com_k: np.ndarray, com_opt: np.ndarray, fps: float, k: float, flight: np.ndarray,
              config: DynamicsConfig) -> np.ndarray:
     """c* + g (T, 3): the optimized COM and the share of the kinematic COM's offset d = c_k - c* that the final
-    body keeps, g = argmin sum_t |g_t - g0_t|^2 + sum_(t in flight) sigma_b^2 |g''_t / gap_accel_sigma_mps2|^2,
-    g0 = :func:`bounded` ((1 - k) d, ``gap_max_m``),
-    g'' the central second difference: in flight the joints' own COM falls as freely as the optimized one (per axis
-    one symmetric pentadiagonal system, linear in T); |g| <= g_max also after it."""
+    body keeps, g = argmin sum_t |g_t - g0_t|^2 + sigma_b^2 |g''_t / s_t|^2, g0 = :func:`bounded` ((1 - k) d,
+    ``gap_max_m``), g'' the central second difference, s_t ``gap_accel_sigma_mps2`` in flight (the joints' own COM
+    falls as freely as the optimized one) and ``gap_accel_stance_sigma_mps2`` in stance (their forces, m (c*'' + g''
+    - g), within about that of the written ones: no jump where a flight's smoothing meets the stance); per axis one
+    symmetric pentadiagonal system, linear in T; |g| <= g_max also after it."""
     g0 = bounded((1 - k) * (com_k - com_opt), config.gap_max_m)
     T = len(g0)
-    rows = np.asarray(flight[1:-1], float) * (config.body_com_sigma_m * fps**2 / config.gap_accel_sigma_mps2) ** 2
+    sigma = np.where(flight[1:-1], config.gap_accel_sigma_mps2, config.gap_accel_stance_sigma_mps2)
+    rows = (config.body_com_sigma_m * fps**2 / sigma) ** 2
     if T < 3 or not rows.any():
         return com_opt + g0
     # D2^T diag(rows) D2 (D2 the (T-2, T) second difference) as upper banded rows, offsets 2, 1, 0
