@@ -38,6 +38,10 @@ METRICS: dict[str, tuple[str, str, str | None]] = {
     "com_gap_max_mm": ("COM gap max", "mm, written COM to the joints' body-model COM", "low"),
     "residual_mean_pct_bw": ("Dynamics residual mean", "% body weight", "low"),
     "residual_max_pct_bw": ("Dynamics residual max", "% body weight", "low"),
+    "joints_residual_mean_pct_bw": ("Joints' residual mean", "% body weight, the written forces against the joints' "
+                                    "body-model COM", "low"),
+    "joints_residual_max_pct_bw": ("Joints' residual max", "% body weight, the written forces against the joints' "
+                                   "body-model COM", "low"),
     "friction_violation_pct": ("Friction-cone violations", "% stance point-frames", "low"),
     "unilateral_violation_pct": ("Pulling-force violations", "% stance point-frames", "low"),
     "w_mpjpe_mm": ("W-MPJPE", "mm, one rigid alignment", "low"),

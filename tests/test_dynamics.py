@@ -360,8 +360,22 @@ def test_a_precise_capture_keeps_its_joints(tmp_path):
     m = res.metrics["dynamics"]
     assert m["w_mpjpe_mm"] <= 1.05 * res.metrics["kinematics"]["w_mpjpe_mm"]
     assert m["residual_mean_pct_bw"] <= 1.0
+    assert m["joints_residual_mean_pct_bw"] <= 3.0  # the joints' own COM nearly obeys them too (7.3 once)
     assert 0.0 < m["com_gap_max_mm"] < 10.0
     assert m["skate_pct"] == 0.0
+
+
+def test_the_final_joints_of_a_drop_jump_imply_the_written_forces():
+    """Clean capture of a drop jump (flights, hard landings): the final joints' own COM needs about the forces
+    written beside them, and no more peak force than the kinematic joints did. (The recovery once left the gap
+    between the two COMs jumping where the flights met the stance: a joints' residual of 794 % of body weight,
+    an implied peak of 820 % against the kinematic joints' 295 %.)"""
+    res = refine.run(refine.load(SAMPLES / "dropjump_truth.npz"))
+    assert res.failed is None
+    kin, dyn = res.metrics["kinematics"], res.metrics["dynamics"]
+    assert dyn["joints_residual_max_pct_bw"] <= 50.0
+    assert dyn["implied_grf_max_pct_bw"] <= 1.1 * kin["implied_grf_max_pct_bw"]
+    assert dyn["ballistic_pct_bw"] <= 10.0
 
 
 def test_windows_stitch_into_one_motion_that_obeys_the_dynamics_and_matches_the_single_nlp(sample_result):

@@ -22,7 +22,8 @@ def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
     """Implied GRF mean/max over supported frames and ballistic share over flight frames, % body weight, of
     ``body_com`` (the body model's COM of the joints) where given, else of ``com``.
 
-    With reported ``forces`` (T, 4, 3) (dynamics stage): residual |sum f - m (c'' - g)| mean/max,
+    With reported ``forces`` (T, 4, 3) (dynamics stage): residual |sum f - m (c'' - g)| mean/max (with
+    ``body_com`` also the joints' residual, the same forces against the joints' own COM),
     friction-pyramid violations (tangential component larger than mu x normal component, normal
     along ``up``) and unilateral ones (% of stance point-frames), force in swing (N).
     """
@@ -46,6 +47,10 @@ def force_metrics(com: np.ndarray, fps: float, mass: float, flight: np.ndarray,
         res = np.linalg.norm(total - F, axis=1)[1:-1]
         out["residual_mean_pct_bw"] = float(100 * res.mean() / bw)
         out["residual_max_pct_bw"] = float(100 * res.max() / bw)
+        if body_com is not None:  # the same forces against what the joints' own COM needs
+            res = np.linalg.norm(total - F_body, axis=1)[1:-1]
+            out["joints_residual_mean_pct_bw"] = float(100 * res.mean() / bw)
+            out["joints_residual_max_pct_bw"] = float(100 * res.max() / bw)
         fn = forces @ up
         ft = np.linalg.norm(forces - fn[..., None] * up, axis=-1)
         stance = contacts if contacts is not None else np.ones(fn.shape, bool)
