@@ -155,7 +155,8 @@ def test_the_input_path_moves_each_pose_by_its_mean_offset_over_the_joints_the_i
 def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     """Contact labels on a swinging toe 7-9.5 cm up: a precise input disowns them (its fit's residual is
     1 cm on this procedural walk, whose bones vary, so labels are held to 6 cm) and the toe keeps its height
-    there; a 3 cm noisy input keeps the 10 cm tolerance, within which such a height is noise."""
+    there; a 3 cm noisy input keeps the 10 cm tolerance, within which such a height is noise. (The walk's feet are
+    left free to bend: held rigid against its varying leg bones, its residual is 1.3 cm.)"""
     clean, feet = synthetic_walk(60.0)
     labels = split_heel_toe(clean, feet)
     toe = clean["l_toe"][:, 2] - clean["l_toe"][:, 2].min()
@@ -163,7 +164,7 @@ def test_a_label_above_the_floor_is_dropped_at_the_inputs_own_precision():
     run = swing[: np.argmax(np.diff(swing) > 1) + 1]  # the first rising stretch of one swing
     assert len(run) >= 3
     labels[run, 1] = True
-    fit = fit_kinematics(clean, ContactSchedule(labels, None, "test"))
+    fit = fit_kinematics(clean, ContactSchedule(labels, None, "test"), KinematicsConfig(rigid_foot_spread_m=0.0))
     assert fit.report["fit_noise_m"] < 0.012
     assert fit.report["contact_drop_above_m"] < 0.07
     assert not fit.contacts.labels[run, 1].any()
@@ -320,19 +321,20 @@ def _camera_keypoints(y: np.ndarray, rng: np.random.Generator, depth: str) -> Ke
     return Keypoints(camera, uv, rng.uniform(0.2, 1.0, y.shape[:2]), held)
 
 
-@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz", "image"),
-                         [(8, False, True, 3, 6.0, None), (6, True, True, 32, 6.0, "own"),
-                          (7, False, False, 2, 6.0, "held"), (8, False, True, 3, np.inf, None)])
+@pytest.mark.parametrize(("frames", "root_relative", "floor", "chunk", "cutoff_hz", "image", "noise"),
+                         [(8, False, True, 3, 6.0, None, 0.02), (6, True, True, 32, 6.0, "own", 0.02),
+                          (7, False, False, 2, 6.0, "held", 0.02), (8, False, True, 3, np.inf, None, 0.02),
+                          (12, False, True, 5, 6.0, None, 0.0)])
 def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, root_relative, floor, chunk, cutoff_hz,
-                                                                     image, monkeypatch):
+                                                                     image, noise, monkeypatch):
     """The step built blockwise (tangent-radial split, J'J without J, banded Cholesky, assembled ``chunk`` frames
     at a time, in the band the terms reach: three frames with the smooth term, two without it) is the step of the
     dense LM system (J'J + mu diag(J'J) + 1e-9) dq = -J'r, with J by central differences of every residual (the
-    gauge and the image term's too)."""
+    gauge and the image term's too; a noise-free input's rigid feet: the foot term's)."""
     monkeypatch.setattr(solve, "CHUNK", chunk)
     rng = np.random.default_rng(frames)
     walk, feet = synthetic_walk(60.0, seconds=1.0)
-    y = _noisy(walk, 0.02).joints[20: 20 + frames]
+    y = (_noisy(walk, noise) if noise else walk).joints[20: 20 + frames]
     skel = Skeleton.from_joints(y)
     normal = np.array([0.05, -0.02, 1.0]) / np.linalg.norm([0.05, -0.02, 1.0])
     contacts = split_heel_toe(walk, feet)[20: 20 + frames]
@@ -343,6 +345,7 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     q = skel.initial_params(_noisy(walk, 0.03, seed=1).joints[20: 20 + frames])
     q[:, 3:] *= rng.uniform(0.9, 1.1, q[:, 3:].shape)  # directions off unit length: the gauge is live
     lever, wt = skel.lever(), _Weights.of(terms)
+    assert wt.foot.all() == (noise == 0.0)  # the foot term is on exactly where the input's feet are rigid
 
     def residuals(flat):
         return np.concatenate([v.ravel() for v in _evaluate(lever, flat.reshape(q.shape), terms, wt)[1]])
@@ -359,6 +362,26 @@ def test_lm_step_solves_the_damped_normal_equations_of_the_residuals(frames, roo
     for mu in (1e-3, 1.0):
         dense = -np.linalg.solve(jtj + mu * np.diag(np.diag(jtj)) + 1e-9 * np.eye(q.size), jac.T @ residuals(q.ravel()))
         assert np.abs(system.step(mu).ravel() - dense).max() < 1e-6 * np.abs(dense).max()
+
+
+def test_a_rigid_input_foot_stays_rigid():
+    """The skeleton's heel and toe hang from the ankle at a free angle; where the input's foot is rigid (its heel-toe
+    distance constant, as a BVH's or a body model's), the fit keeps it so (this walk's feet stretched by 61-85 mm
+    under the planted, floor and smooth terms without it), and a marker-like foot that varies stays free."""
+    walk, feet = synthetic_walk(60.0, seconds=3.0)
+    contacts = ContactSchedule(split_heel_toe(walk, feet), np.zeros((walk.n_frames, 4)), "truth")
+    heel, toe = [IDX[f"{s}_heel"] for s in "lr"], [IDX[f"{s}_toe"] for s in "lr"]
+
+    def spread(x):  # peak-to-peak heel-toe distance per foot, m
+        return np.ptp(np.linalg.norm(x[:, heel] - x[:, toe], axis=2), axis=0)
+
+    assert spread(walk.joints).max() < 1e-9
+    assert spread(fit_kinematics(walk, contacts).motion.joints).max() < 0.003
+    assert spread(fit_kinematics(walk, contacts, KinematicsConfig(rigid_foot_spread_m=0.0)).motion.joints).min() > 0.03
+    wobbly = walk.joints.copy()
+    wobbly[:, toe] += 0.01 * np.sin(np.arange(walk.n_frames) / 5.0)[:, None, None] * [1.0, 0.0, 0.0]
+    assert not solve._Weights.of(solve.Terms(wobbly, np.ones(wobbly.shape[:2]), False, 60.0,
+                                             contacts.labels)).foot.any()
 
 
 def test_a_step_turns_no_bone_more_than_the_limit_and_small_steps_pass_unchanged():

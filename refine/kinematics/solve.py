@@ -21,6 +21,10 @@ a scale in its own units (:class:`KinematicsConfig`):
                                                               the input is camera-frame (u: its own bearings)
                                                               (pi: the camera's projection, refine.kinematics.camera;
                                                               after the first solve, at the depths it started from)
+    foot      (|x_t,heel - x_t,toe| - L) / rigid_foot_sigma     where the input's foot is rigid (its heel-toe distance
+                                                              spreads less than rigid_foot_spread_m): L its median
+                                                              (the skeleton's heel and toe hang from the ankle at
+                                                              a free angle, which the other terms bent)
     gauge     (|d| - 1) / 1                                    bone directions near unit length
 
 Levenberg-Marquardt steps solve (J'J + mu diag(J'J) + 1e-9) dq = -J'r, without ever forming J. Positions
@@ -34,7 +38,8 @@ per frame (root + tangent pairs). Their J'J couples frames t and t + d, d <= 2 (
 with b the displacement of u per unit of unknown i and k(i) its lever column. The shape, place and smooth terms
 (and planted's horizontal projector, split as I - e_z e_z') weigh x, y, z alike, so in u they are G (x) I_3 with
 G = lever' W lever (W: joint weights of each frame pair), formed once per solve; what is left is rank one per
-point (or joint) and frame: the foot terms along e_z (planted) and n (on floor, above), the heights along n; and
+point (or joint) and frame: the foot terms along e_z (planted), n (on floor, above) and the heel-toe line (foot),
+the heights along n; and
 rank two per joint and frame, the image term's rows d pi / dx.
 Ordered so that unknowns of bones sharing a joint sit close together, frame after frame, J'J is banded with
 bandwidth 2 * 37 + 20; its Cholesky factorization makes an iteration cost O(T). Without the smooth and planted
@@ -112,6 +117,11 @@ class KinematicsConfig:
     flight_landing_weight: float = 0.0  # the same, in the first pass of a root-relative input, for the steps into
     # and out of a flight (no other point standing through the step; refine.kinematics.fit.fit_kinematics)
     floor_sigma_m: float = 0.005
+    rigid_foot_spread_m: float = 0.0005  # an input foot whose heel-toe distance spreads less than this (robust sd) is
+    rigid_foot_sigma_m: float = 0.001  # rigid (a BVH's, a body model's) and stays so, to this scale: the free
+    # heel-toe angle let the floor, planted and smooth terms bend it (cmu_131_03: the distance's sd 0 -> 11.7 mm, 50
+    # mm peak to peak; bandai walk 0 -> 14 mm). Markers on a shoe spread 5-6 mm, the joints of an OpenSim model's IK
+    # 1.4-3 mm (sd; held rigid, their W-MPJPE rose 0.3-1.3 mm), an estimate's by its noise: free
     penetration_sigma_m: float = 0.002
     drop_contact_above_m: float = 0.10  # labels this far above the floor of the first pass are dropped,
     drop_contact_noise: float = 6.0  # or, for input with its global path, this many times the fit's own
@@ -137,7 +147,7 @@ class KinematicsConfig:
     def __post_init__(self) -> None:
         """A scale of 0 or below would divide by zero: say which (a weight may be 0: that term off)."""
         check_numbers(self, "kinematics", ("absolute_weight", "absolute_weight_precise", "absolute_weight_bearings",
-                                           "height_weight",
+                                           "height_weight", "rigid_foot_spread_m",
                                            "landing_weight", "flight_landing_weight", "image_depth_solves",
                                            "irls_rounds", "overlap_s"))
 
@@ -180,6 +190,8 @@ class _Weights:
     floor: np.ndarray  # (T, 4)
     above: float
     image: np.ndarray  # (T, J): 0 for every point without image keypoints and intrinsics
+    foot: np.ndarray  # (2,) per foot (left, right): 1 / rigid_foot_sigma where the input's foot is rigid, else 0
+    foot_length: np.ndarray  # (2,) L, m
 
     @staticmethod
     def of(terms: Terms) -> _Weights:
@@ -200,19 +212,40 @@ class _Weights:
         floor = (terms.contacts / c.floor_sigma_m) if terms.normal is not None else np.zeros(terms.contacts.shape)
         smooth = terms.fps**2 / (c.sigma_data_m * (2 * np.pi * c.smooth_cutoff_hz) ** 2)
         image = np.zeros(terms.w.shape) if terms.image is None else terms.image.weight / c.reprojection_sigma_px
-        return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m, image)
+        length, spread = _heel_toe_statistics(terms.y, terms.w)
+        foot = np.where(spread < c.rigid_foot_spread_m, 1.0 / c.rigid_foot_sigma_m, 0.0)
+        return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m, image,
+                        foot, length)
+
+
+HEELS, TOES = np.array(FOOT[0::2]), np.array(FOOT[1::2])  # per foot, left then right
+
+
+def _heel_toe_statistics(y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per foot, the median heel-toe distance of the frames where both points are seen (weight > 0), and its
+    robust spread 1.4826 MAD (inf where fewer than 10 frames show it: no term)."""
+    d = np.linalg.norm(y[:, HEELS] - y[:, TOES], axis=2)  # (T, 2)
+    seen = (w[:, HEELS] > 0) & (w[:, TOES] > 0) & np.isfinite(d)
+    length, spread = np.zeros(2), np.full(2, np.inf)
+    for f in range(2):
+        v = d[seen[:, f], f]
+        if len(v) >= 10:
+            length[f] = np.median(v)
+            spread[f] = 1.4826 * np.median(np.abs(v - length[f]))
+    return length, spread
 
 
 def _residuals(x: np.ndarray, terms: Terms, wt: _Weights) -> list[np.ndarray]:
     """Every residual of positions x (T, J, 3), term by term (shape, place, smooth, planted, height, image (T, J, 2),
-    zero without keypoints[, on floor, above])."""
+    zero without keypoints, foot (T, 2)[, on floor, above])."""
     y = terms.y
     out = [wt.shape[..., None] * ((x - x[:, [PELVIS]]) - (y - y[:, [PELVIS]])),
            wt.place[..., None] * (x - y),
            wt.smooth * (x[2:] - 2 * x[1:-1] + x[:-2]),
            wt.planted[..., None] * (x[1:, FOOT, :2] - x[:-1, FOOT, :2]),
            wt.height * ((x - y) @ _up(terms)),
-           _image_residual(x, terms, wt)]
+           _image_residual(x, terms, wt),
+           wt.foot * (np.linalg.norm(x[:, HEELS] - x[:, TOES], axis=2) - wt.foot_length)]
     if terms.normal is not None:
         h = (x[:, FOOT] - terms.point) @ terms.normal
         lift = h if terms.support is None else h - terms.support
@@ -240,10 +273,11 @@ def _up(terms: Terms) -> np.ndarray:
     return terms.normal if terms.normal is not None else np.array([0.0, 0.0, 1.0])
 
 
-def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights, image_rows: np.ndarray | None) -> np.ndarray:
+def _gradient_x(x: np.ndarray, r: list[np.ndarray], terms: Terms, wt: _Weights, image_rows: np.ndarray | None
+                ) -> np.ndarray:
     """d(0.5 |r|^2)/dx (T, J, 3): the residuals of :func:`_residuals` pulled back through their linear maps (the
     image term's through ``image_rows``, :func:`_image_rows`)."""
-    shape, place, smooth, planted, height, image = r[:6]
+    shape, place, smooth, planted, height, image, foot = r[:7]
     gs = wt.shape[..., None] * shape
     gx = gs + wt.place[..., None] * place
     gx[:, PELVIS] -= gs.sum(axis=1)
@@ -256,10 +290,19 @@ def _gradient_x(r: list[np.ndarray], terms: Terms, wt: _Weights, image_rows: np.
     gx += (wt.height * height)[..., None] * _up(terms)
     if image_rows is not None:
         gx += np.einsum("tjcd,tjc->tjd", image_rows, image)
+    pull = (wt.foot * foot)[..., None] * _heel_toe_lines(x)
+    gx[:, HEELS] += pull
+    gx[:, TOES] -= pull
     if terms.normal is not None:
-        floor, above = r[6:]
+        floor, above = r[7:]
         gx[:, FOOT] += (wt.floor * floor + wt.above * above)[..., None] * terms.normal
     return gx
+
+
+def _heel_toe_lines(x: np.ndarray) -> np.ndarray:
+    """(T, 2, 3): the unit vector from toe to heel of each foot."""
+    d = x[:, HEELS] - x[:, TOES]
+    return d / np.maximum(np.linalg.norm(d, axis=2, keepdims=True), 1e-9)
 
 
 def _second_difference_gram(T: int) -> list[np.ndarray]:
@@ -336,6 +379,11 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
     legs = lever[FOOT][:, GROUP[:LEGS]]
     vertical = legs * bases[:, None, :LEGS, 2]  # (T, 4, LEGS): dz_tp/de
     rows, weights = [vertical], [-wt.stay]
+    if np.any(wt.foot > 0):  # foot: along each heel-toe line, on the heel's and toe's unknowns
+        lines = _heel_toe_lines(x)  # (T, 2, 3)
+        spans = lever[HEELS][:, GROUP[:LEGS]] - lever[TOES][:, GROUP[:LEGS]]  # (2, LEGS)
+        rows.append(spans * np.einsum("tid,tfd->tfi", bases[:, :LEGS], lines))
+        weights.append(np.broadcast_to(wt.foot**2, (len(x), 2)))
     if terms.normal is not None:
         h = (x[:, FOOT] - terms.point) @ terms.normal
         rows.append(legs * (bases[:, :LEGS] @ terms.normal)[:, None])  # d(n . x_tp)/de
@@ -365,7 +413,7 @@ def _normal_equations(lever: np.ndarray, gram: np.ndarray, bases: np.ndarray, x:
         s = blk.strides
         out[a * N_Q: b * N_Q].reshape(b - a, N_Q, kd + 1)[:] = np.lib.stride_tricks.as_strided(
             blk, shape=(b - a, N_Q, kd + 1), strides=(s[0], s[1] + s[2], s[2]))
-    gu = lever.T @ _gradient_x(r, terms, wt, image_rows)  # (T, 1 + N_DIRS, 3)
+    gu = lever.T @ _gradient_x(x, r, terms, wt, image_rows)  # (T, 1 + N_DIRS, 3)
     return np.einsum("tia,tia->ti", bases, gu[:, GROUP])
 
 
@@ -444,9 +492,9 @@ def _count(r: list[np.ndarray], wt: _Weights) -> int:
     """Number of residuals that are on (weight > 0; for the above term, points below the floor)."""
     shape, place, smooth = r[:3]
     n = shape.size + (place.size if wt.place.any() else 0) + smooth.size + 2 * np.count_nonzero(wt.planted)
-    n += np.count_nonzero(wt.height) + 2 * np.count_nonzero(wt.image)
-    if len(r) > 7:  # on floor and above
-        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[7])
+    n += np.count_nonzero(wt.height) + 2 * np.count_nonzero(wt.image) + len(r[6]) * np.count_nonzero(wt.foot)
+    if len(r) > 8:  # on floor and above
+        n += np.count_nonzero(wt.floor) + np.count_nonzero(r[8])
     return int(n + r[-1].size)
 
 
