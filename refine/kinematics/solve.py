@@ -69,6 +69,7 @@ from .skeleton import CHAIN, IDX, N_DIRS, Skeleton, unit_directions
 
 log = logging.getLogger(__name__)
 FOOT = [IDX[n] for n in CONTACT_POINTS]
+HEELS, TOES = np.array(FOOT[0::2]), np.array(FOOT[1::2])  # per foot, left then right
 J = len(IDX)
 PELVIS = IDX["pelvis"]
 # The unknowns of a frame in band order, named by lever column (the root, the hip axis, a bone by its child):
@@ -216,9 +217,6 @@ class _Weights:
         foot = np.where(spread < c.rigid_foot_spread_m, 1.0 / c.rigid_foot_sigma_m, 0.0)
         return _Weights(shape, place, height, smooth, planted, stay, floor, 1.0 / c.penetration_sigma_m, image,
                         foot, length)
-
-
-HEELS, TOES = np.array(FOOT[0::2]), np.array(FOOT[1::2])  # per foot, left then right
 
 
 def _heel_toe_statistics(y: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
