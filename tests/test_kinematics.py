@@ -380,8 +380,7 @@ def test_a_rigid_input_foot_stays_rigid():
     assert spread(fit_kinematics(walk, contacts, KinematicsConfig(rigid_foot_spread_m=0.0)).motion.joints).min() > 0.03
     wobbly = walk.joints.copy()
     wobbly[:, toe] += 0.01 * np.sin(np.arange(walk.n_frames) / 5.0)[:, None, None] * [1.0, 0.0, 0.0]
-    assert not solve._Weights.of(solve.Terms(wobbly, np.ones(wobbly.shape[:2]), False, 60.0,
-                                             contacts.labels)).foot.any()
+    assert not _Weights.of(Terms(wobbly, np.ones(wobbly.shape[:2]), False, 60.0, contacts.labels)).foot.any()
 
 
 def test_a_step_turns_no_bone_more_than_the_limit_and_small_steps_pass_unchanged():
