@@ -340,6 +340,7 @@ def format_table(metrics: dict[str, dict]) -> str:
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
+    from .body import body_and_com
     from .config import RunConfig
     from .io.result import is_result_file, read_result
     from .metrics import compute_metrics, load_truth
@@ -350,8 +351,12 @@ def cmd_metrics(args: argparse.Namespace) -> int:
     mass, mass_source = resolve_mass(RunConfig(mass=args.mass), truth)
     if is_result_file(args.file):
         out = read_result(args.file)
+        # a result with forces wrote the dynamics' COM: the implied-force figures are then the joints' own, as the run
+        # reported them
+        body_com = None if out.forces is None else body_and_com(out.motion.joints, out.motion.joint_names, out.mass,
+                                                                 out.sex)[1]
         name, figures = out.name, compute_metrics(out.motion, out.floor, out.contacts, out.com, out.mass,
-                                                  out.forces, truth)
+                                                  out.forces, truth, body_com=body_com)
     else:
         motion = _load(args, args.file)
         out = evaluate_input(motion, mass, RunConfig())

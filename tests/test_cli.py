@@ -12,7 +12,7 @@ import pytest
 from conftest import REPO, SAMPLES
 
 from refine.cli import main
-from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
+from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, SEX_KEY
 from refine.skeletons import CANONICAL_JOINTS
 
 
@@ -96,7 +96,7 @@ def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
     assert code == 0
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "report.html", "result.npz"]
     with np.load(out / "result.npz") as z:
-        assert sorted(z.files) == sorted((*RESULT_KEYS, *PHASE_KEYS, LEVEL_KEY, FORCE_POINTS_KEY))
+        assert sorted(z.files) == sorted((*RESULT_KEYS, *PHASE_KEYS, LEVEL_KEY, FORCE_POINTS_KEY, SEX_KEY))
         T = z["joints"].shape[0]
         assert z["contacts"].shape == (T, 4) and z["contacts"].dtype == bool
         assert z["forces"].shape == z[FORCE_POINTS_KEY].shape == (T, 4, 3) and z["com"].shape == (T, 3)
@@ -117,6 +117,17 @@ def test_run_writes_the_three_outputs_with_design_keys(tmp_path, capsys):
     assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(tmp_path / "q"), "--quiet",
                  "--stages", "contacts,kinematics"]) == 0
     assert capsys.readouterr() == ("", "")
+    # the figures of the written result are the run's own: the implied forces of the joints' COM beside the written
+    # one (they once came from the written COM, whose implied force is the written forces', and the COM gap was
+    # missing). The file holds the final joints only, so their body model is rebuilt from them, with the feet the
+    # recovery moved: within 0.05 % body weight and 0.01 mm of the run's (0.01 and 0.0014 here)
+    assert main(["metrics", str(out / "result.npz"), "-o", str(tmp_path / "m.json")]) == 0
+    again = json.loads((tmp_path / "m.json").read_text())["metrics"]
+    ran = doc["stages"]["dynamics"]["metrics"]
+    for key in ("implied_grf_max_pct_bw", "ballistic_pct_bw", "joints_residual_mean_pct_bw", "residual_max_pct_bw"):
+        assert again[key] == pytest.approx(ran[key], abs=0.05), key
+    assert again["com_gap_max_mm"] == pytest.approx(ran["com_gap_max_mm"], abs=0.01)
+    assert again["skate_pct"] == ran["skate_pct"]
 
 
 def test_metrics_command_prints_and_writes_json(tmp_path, capsys):

@@ -19,7 +19,7 @@ from refine.io import load
 from refine.io.opensim import OSIM_FROM_REFINE, UNLOADED_N, foot_loads, read_external_loads, read_mot
 from refine.io.result import read_result
 from refine.io.trc import read_trc_markers
-from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, write_result_npz
+from refine.io.writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, SEX_KEY, write_result_npz
 from refine.pipeline import run
 from refine.skeletons import CONTACT_POINTS
 
@@ -94,7 +94,7 @@ def _mot_vectors(labels: list[str], data: np.ndarray, prefix: str) -> np.ndarray
 
 def test_result_npz_holds_phases(result_path, saved):
     with np.load(result_path) as z:
-        assert set(RESULT_KEYS) | set(PHASE_KEYS) | {LEVEL_KEY, FORCE_POINTS_KEY} == set(z.files)
+        assert set(RESULT_KEYS) | set(PHASE_KEYS) | {LEVEL_KEY, FORCE_POINTS_KEY, SEX_KEY} == set(z.files)
         T = z["joints"].shape[0]
         assert z["phases"].shape == z["phase_amplitudes"].shape == (T, 4)
         assert np.all((z["phases"] >= 0) & (z["phases"] < 1))
@@ -110,7 +110,7 @@ def test_a_result_without_phases_is_read_and_exported(result_path, saved, tmp_pa
     np.testing.assert_allclose(back.phases, saved.phases, atol=1e-12)
     np.testing.assert_array_equal(back.force_points, _points(saved))  # at the contact points, as then
     assert [p.name for p in export(tmp_path / "old.npz", "csv", tmp_path)] == ["old.csv"]
-    assert back.floor.levels == ()
+    assert back.floor.levels == () and back.sex == "male"  # written before the table was recorded: the default
 
 
 def test_the_floor_levels_of_a_result_are_read_back(result_path, tmp_path):

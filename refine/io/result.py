@@ -13,7 +13,7 @@ from ..floor import Floor
 from ..motion import Motion
 from ..phases import local_phases
 from ..skeletons import CONTACT_POINTS
-from .writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS
+from .writers import FORCE_POINTS_KEY, LEVEL_KEY, PHASE_KEYS, RESULT_KEYS, SEX_KEY
 
 
 @dataclass(frozen=True, eq=False)
@@ -28,6 +28,7 @@ class SavedResult:
     mass: float
     phases: np.ndarray  # (T, 4) local motion phases of the contacts, in [0, 1)
     phase_amplitudes: np.ndarray  # (T, 4)
+    sex: str = "male"  # the body model's segment table the run used
 
 
 def is_result_file(path: str | Path) -> bool:
@@ -63,4 +64,4 @@ def read_result(path: str | Path) -> SavedResult:
     return SavedResult(stage, motion, ContactSchedule(d["contacts"], None, f"result.npz ({stage})"),
                        Floor(d["floor_normal"], d["floor_point"], "result.npz",
                              tuple(float(v) for v in d.get(LEVEL_KEY, ()))), d["com"], forces, force_points,
-                       float(d["mass"]), phases, amplitudes)
+                       float(d["mass"]), phases, amplitudes, str(d[SEX_KEY]) if SEX_KEY in d else "male")

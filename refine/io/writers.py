@@ -23,6 +23,7 @@ RESULT_KEYS = ("joints", "joint_names", "fps", "contact_names", "contacts", "for
 PHASE_KEYS = ("phases", "phase_amplitudes")  # written by this version; optional when reading
 LEVEL_KEY = "floor_levels"  # raised levels of the floor (m above it); optional when reading
 FORCE_POINTS_KEY = "force_points"  # where each force acts (T, 4, 3); optional when reading (then at the points)
+SEX_KEY = "sex"  # the body model's segment table ("male", "female"); optional when reading (then "male")
 
 
 def result_arrays(result: Result) -> dict[str, np.ndarray]:
@@ -45,6 +46,7 @@ def result_arrays(result: Result) -> dict[str, np.ndarray]:
         "floor_point": out.floor.point.astype(np.float64),
         LEVEL_KEY: np.asarray(out.floor.levels, dtype=np.float64),
         "mass": np.float64(result.mass),
+        SEX_KEY: np.array(result.config.sex),
         "world_from_input": m.world_from_input.astype(np.float64),
         "stage": np.array(out.name),
         "phases": phases,
