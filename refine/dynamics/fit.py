@@ -20,7 +20,7 @@ from ..motion import Motion
 from .config import DynamicsConfig
 from .problem import Solution
 from .recovery import recover_body
-from .reference import Reference
+from .reference import GRAVITY_MPS2, Reference
 from .support import unsupported_flights
 from .timing import refine_timing
 from .windows import solve_windows
@@ -56,7 +56,7 @@ class DynamicFit:
     def _peak_bw(self) -> float:
         mass = self.report.get("mass_kg")
         total = self.forces[..., 2].sum(axis=1).max() if self.forces.size else 0.0
-        return float(total / (9.81 * mass)) if mass else float("nan")
+        return float(total / (GRAVITY_MPS2 * mass)) if mass else float("nan")
 
 
 def fit_dynamics(kinematic_fit: KinematicFit, config: DynamicsConfig | None = None, mass: float = 70.0,
