@@ -263,3 +263,32 @@ def test_a_time_column_that_does_not_step_uniformly_is_an_error_naming_the_fix(t
     with pytest.raises(InputError, match=r"does not step uniformly \(steps 14.67 to 18.67 ms\); pass --fps"):
         refine.load(out)
     assert refine.load(out, fps=60.0).fps == 60.0
+
+
+def _as_h36m(joints: np.ndarray) -> np.ndarray:
+    """Canonical (T, 19, 3) joints in the H3.6M-17 order, its 'hip' the canonical pelvis (as VideoPose3D and
+    MotionBERT write it: the root of a root-relative pose), spine and nose between their neighbours."""
+    g = {n: joints[:, i] for i, n in enumerate(CANONICAL_JOINTS)}
+    cols = [g["pelvis"], g["r_hip"], g["r_knee"], g["r_ankle"], g["l_hip"], g["l_knee"], g["l_ankle"],
+            0.5 * (g["pelvis"] + g["neck"]), g["neck"], 0.5 * (g["neck"] + g["head"]), g["head"],
+            g["l_shoulder"], g["l_elbow"], g["l_wrist"], g["r_shoulder"], g["r_elbow"], g["r_wrist"]]
+    return np.stack(cols, axis=1)
+
+
+def test_a_root_joint_of_the_skeletons_own_makes_the_input_root_relative():
+    """H3.6M's 'hip' (SMPL's own pelvis alike) is the origin of a root-relative estimate, but the canonical pelvis
+    is the mid-hips, which moves about it: the input must still read as root-relative (it read as a path, which
+    the kinematic fit then kept: W-MPJPE 709 mm on the noisy root-relative rajagopal walk in this form). A path,
+    or a joint a file fills with zeros, is not a root."""
+    rootrel = refine.load(SAMPLES / "dropjump_noisy_rootrel.npz")
+    j = _as_h36m(rootrel.joints)
+    assert np.ptp(0.5 * (j[:, 1] + j[:, 4]), axis=0).max() > 0.01  # mid-hips moves about the root
+    m = motion_from_raw(RawPose(j, None, rootrel.fps, units="m", up="+z"), skeleton="h36m17")
+    assert m.root_relative and m.source["root_joint"] == "hip"
+    np.testing.assert_allclose(m["pelvis"], 0.0, atol=1e-9)
+    walk, fps = _walk_raw()
+    with_path = motion_from_raw(RawPose(_as_h36m(walk), None, fps, units="m", up="+z"), skeleton="h36m17")
+    assert not with_path.root_relative and "root_joint" not in with_path.source
+    zeros = walk.copy()
+    zeros[:, CANONICAL_JOINTS.index("r_wrist")] = 0.0  # a missing joint written as zeros
+    assert not motion_from_raw(RawPose(zeros, list(CANONICAL_JOINTS), fps, units="m", up="+z")).root_relative

@@ -40,6 +40,8 @@ from .base import RawPose, read_raw
 
 log = logging.getLogger(__name__)
 PRESET_BY_COUNT = {33: "mediapipe33", 24: "smpl24", 25: "body25", 19: "evalpack19"}
+FIXED_ROOT_M = 1e-3  # a joint spanning less than this (m) over the clip is the origin of a root-relative pose
+FIXED_ROOT_NEAR_M = 0.25  # ... when it stays this near the pelvis (m): a root joint, not a zero-filled gap
 GLOBAL_PATH = ("keep", "drop")  # --global-path; None: dropped when the feet never stop (refine.inference)
 
 
@@ -239,7 +241,14 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     conf[:, synthesized] = 0.0
     provenance["synthesized"] = [n for n, s in zip(CANONICAL_JOINTS, synthesized, strict=True) if s]
     pelvis = joints[:, CANONICAL_JOINTS.index("pelvis")]
-    root_relative = bool(np.all(np.ptp(pelvis, axis=0) < 1e-3))
+    names = raw.names if raw.names is not None else (
+        list(get_preset(skeleton_used).joint_names) if skeleton_used != "names" else None)
+    root = _fixed_root(scale * raw.joints @ R.T, pelvis, names)
+    root_relative = bool(np.all(np.ptp(pelvis, axis=0) < FIXED_ROOT_M))
+    if root is not None and not root_relative:
+        log.info("input joint %r never moves: root-relative input; its pelvis (mid-hips) is put at the origin", root)
+        joints, root_relative = joints - pelvis[:, None], True
+        provenance["root_joint"] = root
     if not root_relative and _drop_path(joints, float(fps), global_path, provenance):
         joints, root_relative = joints - pelvis[:, None], True
     world_from_input = np.eye(4)
@@ -257,6 +266,26 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
              motion.n_frames, motion.fps, motion.duration, motion.body_height(), units, up,
              ", root-relative" if root_relative else "")
     return motion
+
+
+def _fixed_root(raw_joints: np.ndarray, pelvis: np.ndarray, names: Sequence[str] | None) -> str | None:
+    """The input joint an estimator made the origin of a root-relative pose, or None.
+
+    Root-relative estimates (VideoPose3D and MotionBERT's H3.6M 'hip', SMPL's own pelvis) hold one joint of
+    their own at a constant point, which need not be the canonical mid-hips pelvis: a joint whose every
+    coordinate spans less than ``FIXED_ROOT_M`` while staying within ``FIXED_ROOT_NEAR_M`` of the pelvis (a
+    joint a file fills with zeros where missing does not follow the body). Metres, +Z up.
+    """
+    finite = np.isfinite(raw_joints).all(axis=2)
+    if pelvis.shape[0] < 2 or not np.isfinite(pelvis).all():
+        return None
+    for j in range(raw_joints.shape[1]):
+        if not finite[:, j].all():
+            continue
+        x = raw_joints[:, j]
+        if np.ptp(x, axis=0).max() < FIXED_ROOT_M and np.linalg.norm(x - pelvis, axis=1).max() < FIXED_ROOT_NEAR_M:
+            return str(names[j]) if names is not None and j < len(names) else f"joint {j}"
+    return None
 
 
 def _drop_path(joints: np.ndarray, fps: float, global_path: str | None, provenance: dict) -> bool:
