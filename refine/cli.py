@@ -167,12 +167,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     _add_verbosity(p)
 
-    p = sub.add_parser("metrics", help="print the figures of a pose file or result.npz (and write JSON)",
+    p = sub.add_parser("metrics", help="print the figures of a pose file or result.npz (-o: also as JSON)",
                        description="Compute DESIGN 3.4 figures for FILE: a pose file (evaluated as loaded) or a "
                                    "result.npz from 'refine run' (evaluated with its contacts, floor and forces).")
     p.add_argument("file", type=Path)
     p.add_argument("--truth", type=Path, help="ground truth npz, frame for frame")
-    p.add_argument("-o", "--output", type=Path, help="JSON path (default: FILE's stem + _metrics.json in .)")
+    p.add_argument("-o", "--output", type=Path, help="also write the figures to this JSON file (default: print only)")
     p.add_argument("--mass", type=float, help="body mass in kg (default: the truth file's, else 70)")
     _add_load_options(p)
     _add_verbosity(p)
@@ -361,8 +361,12 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         motion = _load(args, args.file)
         out = evaluate_input(motion, mass, RunConfig())
         name, figures = "input", compute_metrics(out.motion, out.floor, out.contacts, out.com, mass, None, truth)
+    if args.output is not None and args.output.resolve() == args.file.resolve():
+        raise InputError("-o would overwrite the input; choose another path")
     print(format_table({name: figures}))
-    path = args.output or Path(args.file.stem + "_metrics.json")
+    if args.output is None:
+        return 0
+    path = args.output
     from .io.atomic import write_text_atomic
 
     write_text_atomic(path, json.dumps(json_safe({"file": str(args.file), "truth": str(args.truth) if args.truth

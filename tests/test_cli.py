@@ -213,3 +213,17 @@ def test_a_failed_dynamics_stage_exits_3_and_writes_the_kinematic_result_marked(
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["stages"]["dynamics"]["status"] == "failed"
     assert "IPOPT" in doc["stages"]["dynamics"]["message"] and "max_iterations" in doc["stages"]["dynamics"]["message"]
+
+
+def test_metrics_command_writes_json_only_when_asked(tmp_path, monkeypatch, capsys):
+    """Without -o it prints and writes nothing (it wrote FILE's stem + _metrics.json into the current directory,
+    where every run's result.npz made the same result_metrics.json); -o onto the input is refused."""
+    copy = tmp_path / "walk.npz"
+    copy.write_bytes((SAMPLES / "walk_noisy_world.npz").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    assert main(["metrics", str(copy)]) == 0
+    assert "Penetration" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.npz"]
+    before = copy.read_bytes()
+    assert main(["metrics", str(copy), "-o", str(copy)]) == 2
+    assert copy.read_bytes() == before
