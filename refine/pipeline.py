@@ -8,9 +8,10 @@ the centre of mass, so metrics compare stages like for like. Data only flows for
 from __future__ import annotations
 
 import logging
+import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,8 +23,9 @@ from .contacts.stage import contacts_stage
 from .dynamics import dynamics_stage
 from .errors import InputError, StageError
 from .floor import Floor, estimate_floor
+from .io import load
 from .kinematics import kinematics_stage
-from .metrics import Truth, compute_metrics
+from .metrics import Truth, compute_metrics, load_truth
 from .motion import Motion
 
 log = logging.getLogger(__name__)
@@ -112,12 +114,22 @@ def resolve_mass(config: RunConfig, truth: Truth | None) -> tuple[float, str]:
     return DEFAULT_MASS_KG, "default (pass --mass)"
 
 
-def run(motion: Motion, config: RunConfig | None = None, truth: Truth | None = None) -> Result:
+def run(motion: Motion | str | os.PathLike, config: RunConfig | None = None,
+        truth: Truth | str | os.PathLike | None = None) -> Result:
     """Refine a motion through the configured stages; a failing stage stops the run, visibly.
 
-    The result always holds at least the 'input' stage; ``result.failed`` names a failed stage.
+    ``motion`` is a Motion or a pose file's path (read with ``config.load``, as ``refine.load`` reads it);
+    ``truth`` a Truth or its npz path. The result always holds at least the 'input' stage; ``result.failed``
+    names a failed stage.
     """
     config = config or RunConfig()
+    if isinstance(motion, (str, os.PathLike)):
+        motion = load(motion, **asdict(config.load))
+    elif not isinstance(motion, Motion):
+        raise TypeError(f"run() takes a Motion or a pose file's path, got {type(motion).__name__} "
+                        "(arrays: refine.from_arrays(joints, fps, joint_names))")
+    if isinstance(truth, (str, os.PathLike)):
+        truth = load_truth(truth)
     if truth is not None and truth.joints.shape[0] != motion.n_frames:
         raise InputError(f"the truth has {truth.joints.shape[0]} frames, the input {motion.n_frames}: "
                          "they must match frame for frame")

@@ -292,3 +292,18 @@ def test_a_root_joint_of_the_skeletons_own_makes_the_input_root_relative():
     zeros = walk.copy()
     zeros[:, CANONICAL_JOINTS.index("r_wrist")] = 0.0  # a missing joint written as zeros
     assert not motion_from_raw(RawPose(zeros, list(CANONICAL_JOINTS), fps, units="m", up="+z")).root_relative
+
+
+def test_run_reads_a_path_as_load_does_and_names_what_it_takes():
+    """refine.run('walk.npz') is the first thing a user of the API types: it reads the file with the run's load
+    options (it failed with "'str' object has no attribute 'select'"); anything else is a TypeError naming
+    from_arrays."""
+    config = refine.RunConfig(stages=("contacts",), load=refine.LoadConfig(up="-y"))
+    by_path = refine.run(str(SAMPLES / "walk_noisy_cam.npz"), config, truth=SAMPLES / "walk_truth.npz")
+    by_motion = refine.run(refine.load(SAMPLES / "walk_noisy_cam.npz", up="-y"), config,
+                           truth=refine.load_truth(SAMPLES / "walk_truth.npz"))
+    assert by_path.input.source["up_from"] == "flag"
+    np.testing.assert_array_equal(by_path.input.joints, by_motion.input.joints)
+    assert by_path.metrics["contacts"]["w_mpjpe_mm"] == by_motion.metrics["contacts"]["w_mpjpe_mm"]
+    with pytest.raises(TypeError, match="from_arrays"):
+        refine.run(np.zeros((30, 19, 3)))
