@@ -51,7 +51,7 @@ class LoadConfig:
     skeleton: str | None = None
     fps: float | None = None
     up: str | None = None
-    units: str | None = None
+    units: str | float | None = None  # 'm', 'cm', 'mm', 'inch', 'cmu' or metres per unit
     max_gap_s: float = 0.25
     global_path: str | None = None  # 'keep', 'drop'; None: dropped when its feet never stop (refine.inference)
     intrinsics: tuple[float, ...] | None = None  # camera of the image keypoints: fx, fy, cx, cy or f, pixels; () none
@@ -79,6 +79,8 @@ class RunConfig:
     thresholds: Thresholds = field(default_factory=Thresholds)
 
     def __post_init__(self) -> None:
+        if isinstance(self.stages, str):
+            raise InputError(f"stages must be a sequence of stage names, e.g. {STAGE_ORDER}, got {self.stages!r}")
         unknown = [s for s in self.stages if s not in STAGE_ORDER]
         if unknown:
             raise InputError(f"unknown stage(s) {', '.join(unknown)}; stages are {', '.join(STAGE_ORDER)}")
@@ -109,10 +111,38 @@ def _build(cls: type, data: dict[str, Any], where: str) -> Any:
             if not isinstance(value, dict):
                 raise InputError(f"config {where}: [{key}] must be a table")
             value = _build(sub, value, f"{where}[{key}]")
-        elif isinstance(value, list):  # stages, intrinsics
-            value = tuple(value)
+        else:
+            value = _typed(value, str(fields[key].type), f"config {where}: {key} = {value!r}")
         kwargs[key] = value
     return cls(**kwargs)
+
+
+_KINDS = {"float": ((int, float), "a number"), "int": ((int,), "a whole number"), "bool": ((bool,), "true or false"),
+          "str": ((str,), "a string")}
+
+
+def _typed(value: Any, annotation: str, what: str) -> Any:
+    """A TOML value checked against its field's annotated type ('float', 'str | None', 'tuple[float, ...] | None',
+    ...; an int is a float, a list a tuple); anything else is an InputError saying what is wanted (a quoted number,
+    or "yes" for a bool, passed on as garbage)."""
+
+    def fits(v: Any, kind: str) -> bool:
+        return isinstance(v, bool) == (kind == "bool") and isinstance(v, _KINDS[kind][0])
+
+    wanted = []
+    for option in (a.strip() for a in annotation.split("|")):
+        if option == "None":
+            continue
+        if option.startswith("tuple[") and option.endswith(", ...]"):
+            kind = option[len("tuple["):-len(", ...]")]
+            wanted.append(f"a list of {_KINDS[kind][1].removeprefix('a ')}s")
+            if isinstance(value, list) and all(fits(v, kind) for v in value):
+                return tuple(value)
+        else:
+            wanted.append(_KINDS[option][1])
+            if fits(value, option):
+                return value
+    raise InputError(f"{what} must be {' or '.join(wanted)}")
 
 
 def load_config(path: str | Path | None, **overrides: Any) -> RunConfig:
