@@ -211,6 +211,10 @@ def resolve_names(names: Sequence[str]) -> dict[str, Source]:
     when fewer than the legs and pelvis can be found.
     """
     names = [str(n) for n in names]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputError(f"joint name(s) {', '.join(twice)} appear more than once in joint_names: which column is "
+                         "which joint is ambiguous; give each joint its own name")
     candidates: list[dict[str, Source]] = []
     direct: dict[str, Source] = {}
     canon_norm = {normalize_name(c): c for c in CANONICAL_JOINTS}

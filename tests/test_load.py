@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from conftest import SAMPLES, shared_files
@@ -307,3 +309,22 @@ def test_run_reads_a_path_as_load_does_and_names_what_it_takes():
     assert by_path.metrics["contacts"]["w_mpjpe_mm"] == by_motion.metrics["contacts"]["w_mpjpe_mm"]
     with pytest.raises(TypeError, match="from_arrays"):
         refine.run(np.zeros((30, 19, 3)))
+
+
+def test_duplicate_joint_names_are_an_error_and_a_one_element_fps_is_a_number(tmp_path):
+    """A name given twice (the first was taken silently, the other joint lost) is refused; fps as array([60.0]),
+    as some exporters write it, is read (it was 'not a number'); an infinite value is a gap and warns of nothing
+    else (the root-joint check warned of an invalid matmul)."""
+    joints, fps = _walk_raw()
+    names = list(CANONICAL_JOINTS)
+    names[-1] = names[0]
+    with pytest.raises(InputError, match="pelvis appear more than once"):
+        motion_from_raw(RawPose(joints, names, fps))
+    path = tmp_path / "walk.npz"
+    np.savez(path, joints=joints, joint_names=np.array(CANONICAL_JOINTS), fps=np.array([fps]))
+    assert refine.load(path).fps == fps
+    joints[5, 0] = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = motion_from_raw(RawPose(joints, list(CANONICAL_JOINTS), fps))
+    assert np.isfinite(m.joints).all() and m.source["gaps_interpolated"][0]["joint"] == "pelvis"

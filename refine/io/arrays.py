@@ -23,7 +23,7 @@ EXTRA_KEYS = ("image_keypoints", "image_size", "intrinsics")
 
 def _scalar(value: Any) -> Any:
     arr = np.asarray(value)
-    return arr.item() if arr.ndim == 0 else value
+    return arr.item() if arr.size == 1 else value  # 60, array(60.0) or array([60.0])
 
 
 def _shape_hint(shape: tuple[int, ...]) -> str:

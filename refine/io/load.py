@@ -243,7 +243,8 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     pelvis = joints[:, CANONICAL_JOINTS.index("pelvis")]
     names = raw.names if raw.names is not None else (
         list(get_preset(skeleton_used).joint_names) if skeleton_used != "names" else None)
-    root = _fixed_root(scale * raw.joints @ R.T, pelvis, names)
+    with np.errstate(invalid="ignore"):  # an infinite value (a gap) stays non-finite and rules its joint out
+        root = _fixed_root(scale * raw.joints @ R.T, pelvis, names)
     root_relative = bool(np.all(np.ptp(pelvis, axis=0) < FIXED_ROOT_M))
     if root is not None and not root_relative:
         log.info("input joint %r never moves: root-relative input; its pelvis (mid-hips) is put at the origin", root)
