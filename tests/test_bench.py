@@ -14,7 +14,7 @@ from conftest import SAMPLES
 from refine.bench import discover, run_scaling, runner, select, there_and_back
 from refine.bench.aggregate import summarize
 from refine.bench.environment import machine
-from refine.bench.suite import Case
+from refine.bench.suite import FEET, Case
 from refine.cli import main
 from refine.config import RunConfig
 from refine.errors import InputError
@@ -46,10 +46,13 @@ def test_the_suite_pairs_noisy_inputs_with_their_truth_and_skips_orphans(tmp_pat
                                 f"{DROP}__rootrel": "dropjump_noisy_rootrel", "no_truth__world": "walk_noisy_world"},
                      {WALK: "walk_truth", DROP: "dropjump_truth"})
     groups = discover(tree)
-    assert list(groups) == ["forceplate", "forceplate_noisy"]
+    assert list(groups) == ["forceplate", "forceplate_noisy", "footless"]
     pairs = {c.name: c.truth.name for c in groups["forceplate_noisy"]}
     assert pairs == {f"{WALK}__world": f"{WALK}.npz", f"{WALK}__cam": f"{WALK}.npz",
                      f"{DROP}__rootrel": f"{DROP}.npz"}
+    assert [(c.input, c.truth) for c in groups["footless"]] == [(c.input, c.truth) for c in groups["forceplate_noisy"]]
+    assert all(c.without == FEET and not n.without for c, n in zip(groups["footless"], groups["forceplate_noisy"],
+                                                                   strict=True))
     assert all(c.truth == c.input for c in groups["forceplate"])  # clean mocap is its own truth
     quick = select(groups, quick=True)  # the first two noisy files by name, no clean group
     assert {g: [c.name for c in cs] for g, cs in quick.items()} == {"forceplate_noisy": [f"{WALK}__cam",
@@ -142,3 +145,15 @@ def test_scaling_runs_each_length_in_a_fresh_process_and_measures_its_memory():
     assert {s for s, st in row["stages"].items() if st["status"] == "ok"} == {"input", "contacts", "kinematics",
                                                                              "dynamics"}
     assert 50 < row["peak_rss_mb"] < 4096 and row["total_s_per_s"] > 0
+
+
+def test_a_footless_case_is_read_as_a_skeleton_without_feet_would_be():
+    """The footless group's input: its heels and toes left out of the file, so the loader synthesizes them (and
+    the figures leave them out) as for H3.6M-17 input; every other joint as the file has it."""
+    full = runner.load_case(Case("forceplate_noisy", SAMPLES / "walk_noisy_world.npz", None), RunConfig())
+    footless = runner.load_case(Case("footless", SAMPLES / "walk_noisy_world.npz", None, without=FEET), RunConfig())
+    feet = [footless.joint_names.index(n) for n in FEET]
+    assert footless.synthesized[feet].all() and not full.synthesized[feet].any()
+    rest = [i for i in range(len(full.joint_names)) if i not in feet and not full.synthesized[i]]
+    np.testing.assert_array_equal(footless.joints[:, rest], full.joints[:, rest])
+    assert np.abs(footless.joints[:, feet] - full.joints[:, feet]).max() > 0.01

@@ -10,9 +10,10 @@ import time
 from typing import Any
 
 from ..config import RunConfig
-from ..errors import RefineError
-from ..io import load
+from ..errors import InputError, RefineError
+from ..io import load, motion_from_raw, read_raw
 from ..metrics import load_truth
+from ..motion import Motion
 from ..pipeline import run
 from .suite import Case
 
@@ -28,6 +29,22 @@ def baseline_config(config: RunConfig) -> RunConfig:
                                contacts=dataclasses.replace(config.contacts, method="heuristic"))
 
 
+def load_case(case: Case, config: RunConfig) -> Motion:
+    """The case's input as ``refine.load`` reads it, with the joints named in ``case.without`` left out of the
+    file first (with their confidences and image keypoints), as a skeleton that lacks them would give them."""
+    options = {**dataclasses.asdict(config.load), **case.load}
+    if not case.without:
+        return load(case.input, **options)
+    raw = read_raw(case.input)
+    if raw.names is None:
+        raise InputError(f"{case.input}: no joint names, so no joint can be left out")
+    keep = [i for i, n in enumerate(raw.names) if n not in case.without]
+    per_joint = {k: v[:, keep] if v.ndim >= 2 and v.shape[1] == len(raw.names) else v for k, v in raw.extras.items()}
+    raw = dataclasses.replace(raw, joints=raw.joints[:, keep], names=[raw.names[i] for i in keep], extras=per_joint,
+                              confidence=None if raw.confidence is None else raw.confidence[:, keep])
+    return motion_from_raw(raw, case.input, **options)
+
+
 def run_case(case: Case, config: RunConfig, runs: int = RUNS) -> dict[str, Any]:
     """One file through the pipeline ``runs`` times (each stage timed by its fastest run; see :data:`RUNS`), then
     through the baseline.
@@ -37,9 +54,10 @@ def run_case(case: Case, config: RunConfig, runs: int = RUNS) -> dict[str, Any]:
     A file that cannot be loaded, or a stage that raises, is recorded as failed instead of stopping the suite.
     """
     record: dict[str, Any] = {"group": case.group, "file": case.name, "input": str(case.input),
-                              "truth": str(case.truth) if case.truth else None, "load": case.load}
+                              "truth": str(case.truth) if case.truth else None, "load": case.load,
+                              "without": list(case.without)}
     try:
-        motion = load(case.input, **{**dataclasses.asdict(config.load), **case.load})
+        motion = load_case(case, config)
         truth = load_truth(case.truth) if case.truth else None
     except RefineError as exc:
         log.error("%s: cannot load: %s", case.input, exc)

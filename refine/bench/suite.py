@@ -7,6 +7,8 @@ group              inputs                                 truth (frame for frame
 =================  =====================================  ===========================================
 forceplate         ``forceplate/*.npz`` (clean mocap)     the file itself (joints, force plates)
 forceplate_noisy   ``forceplate_noisy/<trial>__<frame>``  ``forceplate/<trial>.npz``
+footless           the same, read without heels and toes  ``forceplate/<trial>.npz``
+                   (as H3.6M-17 or COCO-17 lack them)
 mediapipe33        ``mediapipe33/<trial>.npz`` (real      ``parkour_gt/<trial>.npz``
                    MediaPipe, read as mediapipe33, 25 fps)
 mocap_clean        ``mocap_clean/*.npz``                  the file itself (rule contact labels)
@@ -29,15 +31,19 @@ from ..errors import InputError
 
 log = logging.getLogger(__name__)
 
-GROUP_ORDER = ("forceplate", "forceplate_noisy", "mediapipe33", "mocap_clean", "dance1")
+GROUP_ORDER = ("forceplate", "forceplate_noisy", "footless", "mediapipe33", "mocap_clean", "dance1")
 DESCRIPTIONS = {
     "forceplate": "clean mocap joints with force plates; truth: the file itself",
     "forceplate_noisy": "the force-plate trials with monocular-like noise (world, cam, rootrel frames); "
                         "truth: forceplate/<trial>.npz",
+    "footless": "the noisy force-plate trials read without their heels and toes, as a skeleton that lacks them "
+                "(H3.6M-17, COCO-17) is: the loader synthesizes them from the ankles and the figures leave them out; "
+                "truth: forceplate/<trial>.npz",
     "mediapipe33": "real MediaPipe Pose estimates of parkour videos (mediapipe33, 25 fps); truth: parkour_gt",
     "mocap_clean": "clean BVH and DeepMimic clips; truth: the file itself (contacts from a height-and-speed rule)",
     "dance1": "MediaPipe Pose on the dance1 video (mediapipe33, 23.976 fps); no truth",
 }
+FEET = ("l_heel", "r_heel", "l_toe", "r_toe")  # the joints the footless group's inputs are read without
 # Frame rates the data README gives for the MediaPipe files (the estimates themselves carry no clock).
 MEDIAPIPE_FPS = 25.0
 DANCE1_FPS = 23.976
@@ -47,12 +53,14 @@ QUICK = {"forceplate_noisy": 2, "mediapipe33": 1}
 
 @dataclass(frozen=True)
 class Case:
-    """One input file, how to load it, and its truth (None: plausibility figures only)."""
+    """One input file, how to load it (``without``: joints of the file read as if it lacked them), and its truth
+    (None: plausibility figures only)."""
 
     group: str
     input: Path
     truth: Path | None
     load: dict[str, Any] = field(default_factory=dict)
+    without: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -72,6 +80,7 @@ def discover(data: Path) -> dict[str, list[Case]]:
     groups: dict[str, list[Case]] = {
         "forceplate": [Case("forceplate", p, p) for p in _npz(data / "forceplate")],
         "forceplate_noisy": [],
+        "footless": [],
         "mediapipe33": [],
         "mocap_clean": [Case("mocap_clean", p, p) for p in _npz(data / "mocap_clean")],
         "dance1": [],
@@ -80,6 +89,7 @@ def discover(data: Path) -> dict[str, list[Case]]:
         truth = data / "forceplate" / f"{p.stem.split('__')[0]}.npz"
         if truth.is_file():
             groups["forceplate_noisy"].append(Case("forceplate_noisy", p, truth))
+            groups["footless"].append(Case("footless", p, truth, without=FEET))
         else:
             log.warning("%s: no truth %s; skipped", p, truth)
     for p in _npz(data / "mediapipe33"):
