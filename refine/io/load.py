@@ -247,7 +247,7 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
         root = _fixed_root(scale * raw.joints @ R.T, pelvis, names)
     root_relative = bool(np.all(np.ptp(pelvis, axis=0) < FIXED_ROOT_M))
     if root is not None and not root_relative:
-        log.info("input joint %r never moves: root-relative input; its pelvis (mid-hips) is put at the origin", root)
+        log.info("input joint %r never moves: root-relative input; its pelvis is put at the origin", root)
         joints, root_relative = joints - pelvis[:, None], True
         provenance["root_joint"] = root
     if not root_relative and _drop_path(joints, float(fps), global_path, provenance):
