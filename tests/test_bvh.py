@@ -6,8 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SAMPLES
 from scipy.spatial.transform import Rotation
 
+import refine
 from refine.errors import InputError
 from refine.io.base import read_raw
 from refine.io.bvh import RIGID_TOL_M, read_bvh, write_bvh
@@ -282,7 +284,7 @@ def test_round_trip_of_a_synthetic_walk_is_exact_with_rotation_channels_only(tmp
     err = np.linalg.norm(read_back(path, motion, 0.01, yup=True) - motion.joints, axis=-1)
     assert err.max() < 1e-3
     text = path.read_text()
-    assert text.count("CHANNELS 6") == 1 and text.count("CHANNELS 3") == 18  # rigid: rotations suffice
+    assert text.count("CHANNELS 6") == 1 and text.count("CHANNELS 3") == 21  # rigid: rotations suffice
     assert "ROOT Hips" in text and "JOINT LeftUpLeg" in text
     assert not [p.name for p in tmp_path.iterdir() if p.name != "walk.bvh"]  # no temp file left
     # up="z", metres: the file is refine's world frame itself
@@ -363,3 +365,20 @@ def test_round_trip_of_real_bvh_through_the_writer_is_below_a_millimetre(tmp_pat
     err = np.linalg.norm(read_back(out, motion, 0.01, yup=True) - motion.joints, axis=-1)
     assert err.max() < 1e-3
     assert err.max() < RIGID_TOL_M + 1e-6  # every joint within the writer's rigidity tolerance
+
+
+def test_a_fitted_skeleton_needs_position_channels_on_its_feet_only(tmp_path):
+    """refine's skeleton turns trunk, head and each shoulder on its own (ball joints with constant bones); the
+    Spine and clavicle joints give each a rotation, so only the foot (heel and toe at a free angle from the
+    ankle) keeps position channels. Hips framing the trunk and Neck carrying head and arms gave Neck, Head and
+    both arms position channels on every fitted result."""
+    fit = refine.run(SAMPLES / "walk_noisy_world.npz", refine.RunConfig(stages=("contacts", "kinematics")))
+    motion = fit.final.motion
+    path = tmp_path / "fit.bvh"
+    write_bvh(motion, path)
+    lines = path.read_text().splitlines()
+    six = {lines[i].split()[1] for i in range(len(lines) - 3)
+           if lines[i].split()[:1] in (["ROOT"], ["JOINT"]) and "CHANNELS 6" in lines[i + 3]}
+    assert six <= {"Hips", "LeftToeBase", "LeftHeel", "RightToeBase", "RightHeel"}, six
+    err = np.linalg.norm(read_back(path, motion, 0.01, yup=True) - motion.joints, axis=-1)
+    assert err.max() < 1e-3

@@ -395,7 +395,9 @@ def read_bvh(path: Path) -> RawPose:
 
 # BVH joints written, parents first (depth-first, the order of the MOTION columns):
 # (name, parent, canonical joint it sits on). Mixamo-style names, which retargeting tools know and
-# :func:`read_bvh` maps back. "Head" sits on the neck-head line, see :func:`write_bvh`.
+# :func:`read_bvh` maps back. "Head" sits on the neck-head line, see :func:`write_bvh`. "Spine" (on the
+# pelvis) and the clavicles "LeftShoulder"/"RightShoulder" (on the neck) turn the trunk, head and shoulders
+# each on its own, as refine's skeleton does, so their bones stay rigid.
 _TREE: tuple[tuple[str, str | None, str], ...] = (
     ("Hips", None, "pelvis"),
     ("LeftUpLeg", "Hips", "l_hip"), ("LeftLeg", "LeftUpLeg", "l_knee"), ("LeftFoot", "LeftLeg", "l_ankle"),
@@ -403,10 +405,11 @@ _TREE: tuple[tuple[str, str | None, str], ...] = (
     ("RightUpLeg", "Hips", "r_hip"), ("RightLeg", "RightUpLeg", "r_knee"),
     ("RightFoot", "RightLeg", "r_ankle"), ("RightToeBase", "RightFoot", "r_toe"),
     ("RightHeel", "RightFoot", "r_heel"),
-    ("Neck", "Hips", "neck"), ("Head", "Neck", "head"),
-    ("LeftArm", "Neck", "l_shoulder"), ("LeftForeArm", "LeftArm", "l_elbow"), ("LeftHand", "LeftForeArm", "l_wrist"),
-    ("RightArm", "Neck", "r_shoulder"), ("RightForeArm", "RightArm", "r_elbow"),
-    ("RightHand", "RightForeArm", "r_wrist"),
+    ("Spine", "Hips", "pelvis"), ("Neck", "Spine", "neck"), ("Head", "Neck", "head"),
+    ("LeftShoulder", "Spine", "neck"), ("LeftArm", "LeftShoulder", "l_shoulder"),
+    ("LeftForeArm", "LeftArm", "l_elbow"), ("LeftHand", "LeftForeArm", "l_wrist"),
+    ("RightShoulder", "Spine", "neck"), ("RightArm", "RightShoulder", "r_shoulder"),
+    ("RightForeArm", "RightArm", "r_elbow"), ("RightHand", "RightForeArm", "r_wrist"),
 )  # fmt: skip
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}  # metres per unit
 # Rest-pose axes (left, up, forward) in the written frame, and the rotation from refine's world.
@@ -482,10 +485,11 @@ def _solve(P: dict[str, np.ndarray], left: np.ndarray, up: np.ndarray, fwd: np.n
         W[joint] = _frame(u, w) @ _frame(rest_u, rest_w).T
         offsets[child] = np.median(np.linalg.norm(u, axis=-1)) * rest_u
 
+    shoulders = P["LeftArm"] - P["RightArm"]
     cluster("Hips", P["LeftUpLeg"] - P["RightUpLeg"], P["Neck"] - P["Hips"], left, up,
-            ("LeftUpLeg", "RightUpLeg", "Neck"))
-    cluster("Neck", P["LeftArm"] - P["RightArm"], P["Head"] - P["Neck"], left, up,
-            ("Head", "LeftArm", "RightArm"))
+            ("LeftUpLeg", "RightUpLeg", "Spine"))
+    cluster("Spine", P["Neck"] - P["Spine"], shoulders, up, left, ("Neck", "LeftShoulder", "RightShoulder"))
+    cluster("Neck", P["Head"] - P["Neck"], shoulders, up, left, ("Head",))
     for side, s in (("Left", 1.0), ("Right", -1.0)):
         hip, knee, ankle = P[f"{side}UpLeg"], P[f"{side}Leg"], P[f"{side}Foot"]
         hinge = _limb_hinge(knee - hip, ankle - knee, W["Hips"], -up, left)
@@ -494,7 +498,8 @@ def _solve(P: dict[str, np.ndarray], left: np.ndarray, up: np.ndarray, fwd: np.n
         toe, heel = P[f"{side}ToeBase"], P[f"{side}Heel"]
         cluster(f"{side}Foot", toe - heel, ankle - heel, fwd, up, (f"{side}ToeBase", f"{side}Heel"))
         shoulder, elbow, wrist = P[f"{side}Arm"], P[f"{side}ForeArm"], P[f"{side}Hand"]
-        hinge = _limb_hinge(elbow - shoulder, wrist - elbow, W["Neck"], s * left, -s * up)
+        bone(f"{side}Shoulder", f"{side}Arm", shoulder - P[f"{side}Shoulder"], P["Neck"] - P["Spine"], s * left, up)
+        hinge = _limb_hinge(elbow - shoulder, wrist - elbow, W[f"{side}Shoulder"], s * left, -s * up)
         bone(f"{side}Arm", f"{side}ForeArm", elbow - shoulder, hinge, s * left, -s * up)
         bone(f"{side}ForeArm", f"{side}Hand", wrist - elbow, hinge, s * left, -s * up)
     head_dir = _unit(P["head_top"] - P["Head"])
@@ -513,8 +518,9 @@ def write_bvh(motion: Motion, path: Path, *, units: str = "cm", up: str = "y") -
     ('m', 'cm', 'mm', 'inch').
 
     Hierarchy (``_TREE``): the canonical tree with root ``Hips`` at the pelvis (6 channels, OFFSET 0),
-    other joints ``Zrotation Xrotation Yrotation``. Rest pose: a T-pose facing +Z (+X left) for Y-up,
-    facing -Y for Z-up, with median bone lengths; pelvis, neck and foot keep their median shape
+    ``Spine`` on the pelvis (OFFSET 0) carrying ``Neck`` and the clavicles ``LeftShoulder``/``RightShoulder``
+    on the neck point, other joints ``Zrotation Xrotation Yrotation``. Rest pose: a T-pose facing +Z (+X
+    left) for Y-up, facing -Y for Z-up, with median bone lengths; pelvis and foot keep their median shape
     (children in the joint frame). ``Head`` is placed at h - (E/2) d, d = unit(head - neck),
     E = median |head - neck|, with its End Site E along d, so that mid(Head, End Site) = head (the
     reader's rule). End Sites of toe, heel and hand stick out half their bone.
@@ -522,16 +528,19 @@ def write_bvh(motion: Motion, path: Path, *, units: str = "cm", up: str = "y") -
     Rotations (world frame R = F(u, w) F0^T, F = orthonormal frame from a primary vector u and a
     secondary w, F0 the same at rest; local = R_parent^T R):
 
-    - Hips: u = l_hip - r_hip, w = neck - pelvis; Neck: u = l_shoulder - r_shoulder, w = head - neck;
+    - Hips: u = l_hip - r_hip, w = neck - pelvis; Spine: u = neck - pelvis, w = l_shoulder - r_shoulder;
+      Neck: u = head - neck, w = l_shoulder - r_shoulder; clavicle: u = shoulder - neck, w = neck - pelvis;
       foot: u = toe - heel, w = ankle - heel.
     - thigh, shank, upper arm, forearm: u = the bone, w = the limb's hinge axis (:func:`_limb_hinge`),
       so knee and elbow turn about one axis and the twist is stable when the limb is straight.
     - Head: the swing from the neck frame; toes, heels, hands: no rotation of their own.
 
-    A joint whose bone is not rigid in its parent's frame (e.g. the neck when the spine bends, the
-    shoulders when the clavicles move) gets ``Xposition Yposition Zposition`` channels too, holding
-    its exact local offset, when fixed-offset FK would miss it by more than ``RIGID_TOL_M``; so the
-    file reproduces every joint to that tolerance. Written atomically (temp file, then rename).
+    Every bone of refine's skeleton is then rigid in its parent's frame, save the heel beside the toe (the
+    skeleton's foot is two bones from the ankle at a free angle). A joint that is not (a foot whose
+    heel-toe distance varies, any input not fitted by refine) gets ``Xposition Yposition Zposition``
+    channels too, holding its exact local offset, when fixed-offset FK would miss it by more than
+    ``RIGID_TOL_M``; so the file reproduces every joint to that tolerance. Written atomically (temp file,
+    then rename).
     """
     path = Path(path)
     if units not in _UNITS:
