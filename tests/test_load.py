@@ -328,3 +328,9 @@ def test_duplicate_joint_names_are_an_error_and_a_one_element_fps_is_a_number(tm
         warnings.simplefilter("error")
         m = motion_from_raw(RawPose(joints, list(CANONICAL_JOINTS), fps))
     assert np.isfinite(m.joints).all() and m.source["gaps_interpolated"][0]["joint"] == "pelvis"
+
+
+def test_a_nameless_file_of_17_joints_names_both_17_joint_skeletons():
+    walk, fps = _walk_raw()
+    with pytest.raises(InputError, match="--skeleton h36m17 or --skeleton coco17"):
+        motion_from_raw(RawPose(_as_h36m(walk), None, fps))

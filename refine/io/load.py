@@ -39,7 +39,8 @@ from .arrays import EXTRA_KEYS, raw_from_mapping
 from .base import RawPose, read_raw
 
 log = logging.getLogger(__name__)
-PRESET_BY_COUNT = {33: "mediapipe33", 24: "smpl24", 25: "body25", 19: "evalpack19"}
+PRESET_BY_COUNT = {33: ("mediapipe33",), 24: ("smpl24",), 25: ("body25",), 19: ("evalpack19",),
+                   17: ("h36m17", "coco17")}  # the hint of a file without names
 FIXED_ROOT_M = 1e-3  # a joint spanning less than this (m) over the clip is the origin of a root-relative pose
 FIXED_ROOT_NEAR_M = 0.25  # ... when it stays this near the pelvis (m): a root joint, not a zero-filled gap
 GLOBAL_PATH = ("keep", "drop")  # --global-path; None: dropped when the feet never stop (refine.inference)
@@ -57,8 +58,8 @@ def _sources(raw: RawPose, skeleton: str | None, path: Path) -> tuple[dict[str, 
                              f"the file has {K}")
         return preset.sources(), preset.name
     if raw.names is None:
-        guess = PRESET_BY_COUNT.get(K)
-        hint = f" ({K} joints: perhaps --skeleton {guess})" if guess else ""
+        guess = " or ".join(f"--skeleton {g}" for g in PRESET_BY_COUNT.get(K, ()))
+        hint = f" ({K} joints: perhaps {guess})" if guess else ""
         raise InputError(f"{path}: the file has no joint names{hint}; pass --skeleton NAME "
                          f"or add a 'joint_names' array")
     return resolve_names(raw.names), "names"
