@@ -29,7 +29,16 @@ BAD = [("masss = 70\n", "unknown key 'masss'"), ("stages = ['physics']\n", "unkn
        ("[kinematics]\nhuber_m = nan\n", "huber_m = nan must be above 0"),
        ("[thresholds]\nskate_speed_mps = -0.1\n", "skate_speed_mps = -0.1 must be above 0"),
        ("[load]\nmax_gap_s = -1.0\n", "max_gap_s = -1.0 must be 0 or more"),
-       ("[dynamics]\nmu = \"0.7\"\n", "mu = '0.7' must be a number")]
+       ("[dynamics]\nmu = \"0.7\"\n", "mu = '0.7' must be a number"),
+       # each value has its field's type: a quoted mass or fps crashed the run (TypeError), a skeleton number too,
+       # and bearings = "no" (a truthy string) silently switched the term on
+       ('stages = "contacts"\n', "stages = 'contacts' must be a list of strings"),
+       ('[load]\nfps = "30"\n', "fps = '30' must be a number"),
+       ("[load]\nskeleton = 5\n", "skeleton = 5 must be a string"),
+       ('[kinematics]\nbearings = "no"\n', "bearings = 'no' must be true or false"),
+       ("[kinematics]\nmax_iterations = true\n", "max_iterations = True must be a whole number"),
+       ('mass = "heavy"\n', "mass = 'heavy' must be a number"),
+       ('[load]\nintrinsics = ["f"]\n', r"intrinsics = \['f'\] must be a list of numbers")]
 
 
 @pytest.mark.parametrize("text,needle", BAD)
@@ -45,25 +54,6 @@ def test_a_weight_may_turn_its_term_off(tmp_path):
     path.write_text("[kinematics]\nabsolute_weight = 0.0\n[dynamics]\ntoe_pad = 0.0\ntiming_rounds = 0\n")
     config = load_config(path)
     assert config.kinematics.absolute_weight == 0.0 and config.dynamics.toe_pad == 0.0
-
-
-WRONG_TYPE = [('stages = "contacts"\n', "stages = 'contacts' must be a list of strings"),
-              ('[load]\nfps = "30"\n', "fps = '30' must be a number"),
-              ("[load]\nskeleton = 5\n", "skeleton = 5 must be a string"),
-              ('[kinematics]\nbearings = "no"\n', "bearings = 'no' must be true or false"),
-              ("[kinematics]\nmax_iterations = true\n", "max_iterations = True must be a whole number"),
-              ('mass = "heavy"\n', "mass = 'heavy' must be a number"),
-              ('[load]\nintrinsics = ["f"]\n', r"intrinsics = \['f'\] must be a list of numbers")]
-
-
-@pytest.mark.parametrize("text,needle", WRONG_TYPE)
-def test_a_value_of_the_wrong_type_is_an_input_error(tmp_path, text, needle):
-    """Each value must have its field's type: a quoted mass or fps crashed the run (TypeError), a skeleton number
-    too, and bearings = "no" (a truthy string) silently switched the term on."""
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
-    with pytest.raises(InputError, match=needle):
-        load_config(path)
 
 
 def test_values_of_the_right_type_pass_as_written(tmp_path):
