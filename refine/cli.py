@@ -99,7 +99,7 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
     """RunConfig from --config, then the load and run flags."""
     from .config import load_config
 
-    stages = tuple(s.strip() for s in args.stages.split(",") if s.strip()) if args.stages is not None else None
+    stages = tuple(s.strip().lower() for s in args.stages.split(",") if s.strip()) if args.stages is not None else None
     return load_config(args.config, mass=args.mass, sex=args.sex, stages=stages,
                        load={"skeleton": args.skeleton, "fps": args.fps, "up": args.up, "units": args.units,
                              "global_path": args.global_path, "intrinsics": args.intrinsics},

@@ -227,3 +227,9 @@ def test_metrics_command_writes_json_only_when_asked(tmp_path, monkeypatch, caps
     before = copy.read_bytes()
     assert main(["metrics", str(copy), "-o", str(copy)]) == 2
     assert copy.read_bytes() == before
+
+
+def test_stage_names_are_read_in_any_case(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(SAMPLES / "walk_noisy_world.npz"), "-o", str(out), "-q", "--stages", " Contacts "]) == 0
+    assert json.loads((out / "metrics.json").read_text())["final_stage"] == "contacts"
