@@ -114,8 +114,8 @@ def _add_verbosity(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="refine", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG,
-        description="Physics-based refinement of 3D human motion: reads a pose sequence (npz, json, csv, bvh, "
-                    "c3d, trc; any common skeleton), fixes feet that float, sink and skate, and reports the "
+        description="Physics-based refinement of 3D human motion: reads a pose sequence (npz, npy, json, csv, "
+                    "bvh, c3d, trc; any common skeleton), fixes feet that float, sink and skate, and reports the "
                     "ground reaction forces the motion implies.")
     parser.add_argument("--version", action="version", version=f"refine {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -334,3 +334,15 @@ def test_a_nameless_file_of_17_joints_names_both_17_joint_skeletons():
     walk, fps = _walk_raw()
     with pytest.raises(InputError, match="--skeleton h36m17 or --skeleton coco17"):
         motion_from_raw(RawPose(_as_h36m(walk), None, fps))
+
+
+def test_a_bare_npy_array_reads_with_skeleton_and_fps(tmp_path):
+    """MotionBERT's X3D.npy and VideoPose3D's exports are bare (T, 17, 3) arrays (it was an unsupported file type):
+    read with --skeleton and --fps, which the error names; root-relative as those estimators write them."""
+    rootrel = refine.load(SAMPLES / "dropjump_noisy_rootrel.npz")
+    path = tmp_path / "X3D.npy"
+    np.save(path, _as_h36m(rootrel.joints)[None])  # a batch of one clip
+    with pytest.raises(InputError, match=r"--skeleton too.*--fps"):
+        refine.load(path)
+    m = refine.load(path, skeleton="h36m17", fps=rootrel.fps)
+    assert m.n_frames == rootrel.n_frames and m.root_relative and m.source["format"] == "npy"

@@ -1,4 +1,5 @@
-"""Array files: ``.npz`` and ``.json`` with ``joints`` (T, J, 3) and optional names and metadata.
+"""Array files: ``.npz`` and ``.json`` with ``joints`` (T, J, 3) and optional names and metadata; ``.npy``, the
+bare joints array.
 
 Keys read (all but ``joints`` optional): ``joint_names`` (J,), ``fps`` or ``time`` (T,),
 ``confidence`` or ``visibility`` (T, J), ``units`` ('m', 'mm', ...), ``up`` ('+z', '-y', ...),
@@ -90,6 +91,21 @@ def read_npz(path: Path) -> RawPose:
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
         raise InputError(f"{path}: not a readable .npz file ({exc}); was it truncated?") from None
     return raw_from_mapping(data, path, "npz")
+
+
+@reader(".npy")
+def read_npy(path: Path) -> RawPose:
+    """A bare (T, J, 3) array, as MotionBERT (``X3D.npy``) and VideoPose3D (``--viz-export``) save their 3-D joints:
+    no names and no rate, so ``--skeleton`` and ``--fps`` say them."""
+    try:
+        joints = np.load(path, allow_pickle=False)
+    except (OSError, EOFError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable .npy array ({exc}); was it truncated?") from None
+    if joints.ndim == 4 and joints.shape[0] == 1:  # a batch of one clip
+        joints = joints[0]
+    raw = raw_from_mapping({"joints": joints}, path, "npy")
+    raw.meta["time_column"] = "a bare .npy array holds no frame rate (nor joint names: give --skeleton too)"
+    return raw
 
 
 @reader(".json")
