@@ -69,7 +69,9 @@ def infer_units(height_in_file_units: float) -> str:
     if len(fits) != 1:
         guesses = ", ".join(f"{height_in_file_units * s:.3g} m in {u}" for u, s in UNITS.items())
         raise InputError(f"cannot infer units from a body height of {height_in_file_units:.4g} file units "
-                         f"({guesses}); pass --units")
+                         f"({guesses}); pass --units: a unit's name, or metres per file unit for a scale of "
+                         f"your own (a normalised estimate: --units {1.7 / height_in_file_units:.3g} makes this body "
+                         f"1.7 m tall)")
     log.info("units inferred from body height: %s (height %.2f m)", fits[0], height_in_file_units * UNITS[fits[0]])
     return fits[0]
 

@@ -80,6 +80,17 @@ def test_millimetres_declared_as_metres_is_an_error_naming_the_fix():
         motion_from_raw(RawPose(joints * 1000, list(CANONICAL_JOINTS), fps), units="m")
 
 
+def test_a_scale_of_no_known_unit_is_an_error_giving_the_scale_to_pass():
+    """A normalised estimate (MotionBERT's image-normalised joints): the error gives the --units that makes the body
+    1.7 m tall, and that scale reads it so."""
+    joints, fps = _walk_raw()
+    height = refine.motion.estimate_height(joints, CANONICAL_JOINTS)
+    raw = RawPose(joints * 0.4 / height, list(CANONICAL_JOINTS), fps)
+    with pytest.raises(InputError, match=r"--units 4\.25 makes this body 1\.7 m tall"):
+        motion_from_raw(raw)
+    assert motion_from_raw(raw, units=4.25).body_height() == pytest.approx(1.7, rel=0.01)
+
+
 @pytest.mark.parametrize("up", ["+x", "-x", "+y", "-y", "+z", "-z"])
 def test_up_axis_is_inferred_for_every_signed_axis(up):
     joints, fps = _walk_raw()
