@@ -357,3 +357,23 @@ def test_a_bare_npy_array_reads_with_skeleton_and_fps(tmp_path):
         refine.load(path)
     m = refine.load(path, skeleton="h36m17", fps=rootrel.fps)
     assert m.n_frames == rootrel.n_frames and m.root_relative and m.source["format"] == "npy"
+
+
+@pytest.mark.parametrize("preset,extra", [("smpl24", 21), ("smpl24", 103), ("body25", 24)])
+def test_a_file_with_more_joints_than_its_skeleton_reads_the_first(preset, extra, caplog):
+    """SMPL's 45 and SMPL-X's 127 joints open with the SMPL body, SPIN's 49 (VIBE) with BODY_25: --skeleton reads
+    the first joints of the file (it was 'has 24 joints, the file has 45'), saying so; fewer, or a count no such
+    joint set has, is an error."""
+    joints, fps = _walk_raw()
+    body = _to_preset(joints, preset)
+    more = np.concatenate([body, np.random.default_rng(0).normal(size=(len(body), extra, 3))], axis=1)
+    with caplog.at_level("WARNING"):
+        m = motion_from_raw(RawPose(more, None, fps), skeleton=preset)
+    assert f"first {body.shape[1]} are read as --skeleton {preset}" in caplog.text
+    np.testing.assert_array_equal(m.joints, motion_from_raw(RawPose(body, None, fps), skeleton=preset).joints)
+    with pytest.raises(InputError, match=f"has {body.shape[1]} joints, the file has {body.shape[1] - 1}"):
+        motion_from_raw(RawPose(body[:, :-1], None, fps), skeleton=preset)
+    with pytest.raises(InputError, match=f"perhaps --skeleton {preset}"):  # no names: the hint
+        motion_from_raw(RawPose(more, None, fps))
+    with pytest.raises(InputError, match="the file has 33"):  # MediaPipe's 33 open with no such body
+        motion_from_raw(RawPose(more[:, :33], None, fps), skeleton=preset)

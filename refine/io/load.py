@@ -41,6 +41,9 @@ from .base import RawPose, read_raw
 log = logging.getLogger(__name__)
 PRESET_BY_COUNT = {33: ("mediapipe33",), 24: ("smpl24",), 25: ("body25",), 19: ("evalpack19",),
                    17: ("h36m17", "coco17")}  # the hint of a file without names
+# Joint sets that open with a preset's joints: SMPL's 45 (24 + face, feet and finger tips), SMPL-H's 52 and SMPL-X's
+# 55 and 127 (their first 22 are SMPL's body, all the preset reads), SPIN's 49 (VIBE: BODY_25 first)
+LEADING_BODY = {"smpl24": (45, 52, 55, 127), "body25": (49,)}
 FIXED_ROOT_M = 1e-3  # a joint spanning less than this (m) over the clip is the origin of a root-relative pose
 FIXED_ROOT_NEAR_M = 0.25  # ... when it stays this near the pelvis (m): a root joint, not a zero-filled gap
 GLOBAL_PATH = ("keep", "drop")  # --global-path; None: dropped when the feet never stop (refine.inference)
@@ -53,12 +56,16 @@ def _sources(raw: RawPose, skeleton: str | None, path: Path) -> tuple[dict[str, 
         if raw.names is not None and set(n.lower() for n in raw.names) >= {
                 n for g in preset.derive.values() for n in g}:
             return resolve_names(raw.names), preset.name
-        if len(preset.joint_names) != K:
-            raise InputError(f"{path}: --skeleton {preset.name} has {len(preset.joint_names)} joints, "
-                             f"the file has {K}")
+        N = len(preset.joint_names)
+        if N != K and K not in LEADING_BODY.get(preset.name, ()):
+            raise InputError(f"{path}: --skeleton {preset.name} has {N} joints, the file has {K}")
+        if N < K:
+            log.warning("%s: the file has %d joints; its first %d are read as --skeleton %s, the rest ignored",
+                        path.name, K, N, preset.name)
         return preset.sources(), preset.name
     if raw.names is None:
-        guess = " or ".join(f"--skeleton {g}" for g in PRESET_BY_COUNT.get(K, ()))
+        names = PRESET_BY_COUNT.get(K, ()) + tuple(p for p, counts in LEADING_BODY.items() if K in counts)
+        guess = " or ".join(f"--skeleton {g}" for g in names)
         hint = f" ({K} joints: perhaps {guess})" if guess else ""
         raise InputError(f"{path}: the file has no joint names{hint}; pass --skeleton NAME "
                          f"or add a 'joint_names' array")
