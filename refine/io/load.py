@@ -41,9 +41,9 @@ from .base import RawPose, read_raw
 log = logging.getLogger(__name__)
 PRESET_BY_COUNT = {33: ("mediapipe33",), 24: ("smpl24",), 25: ("body25",), 19: ("evalpack19",),
                    17: ("h36m17", "coco17")}  # the hint of a file without names
-# Joint sets that open with a preset's joints: SMPL's 45 (24 + face, feet and finger tips), SMPL-H's 52 and SMPL-X's
-# 55 and 127 (their first 22 are SMPL's body, all the preset reads), SPIN's 49 (VIBE: BODY_25 first)
-LEADING_BODY = {"smpl24": (45, 52, 55, 127), "body25": (49,)}
+# Joint sets that open with a preset's joints: SMPL's 45 (24 + face, feet and finger tips), SMPL-H's 52 or 73 and
+# SMPL-X's 55 or 127 (their first 22 are SMPL's body, all the preset reads), SPIN's 49 (VIBE: BODY_25 first)
+LEADING_BODY = {"smpl24": (45, 52, 55, 73, 127), "body25": (49,)}
 FIXED_ROOT_M = 1e-3  # a joint spanning less than this (m) over the clip is the origin of a root-relative pose
 FIXED_ROOT_NEAR_M = 0.25  # ... when it stays this near the pelvis (m): a root joint, not a zero-filled gap
 GLOBAL_PATH = ("keep", "drop")  # --global-path; None: dropped when the feet never stop (refine.inference)
