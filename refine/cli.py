@@ -347,6 +347,8 @@ def cmd_metrics(args: argparse.Namespace) -> int:
     from .pipeline import evaluate_input, resolve_mass
     from .report import json_safe
 
+    if args.output is not None and args.output.resolve() == args.file.resolve():
+        raise InputError("-o would overwrite the input; choose another path")
     truth = load_truth(args.truth) if args.truth else None
     mass, mass_source = resolve_mass(RunConfig(mass=args.mass), truth)
     if is_result_file(args.file):
@@ -361,8 +363,6 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         motion = _load(args, args.file)
         out = evaluate_input(motion, mass, RunConfig())
         name, figures = "input", compute_metrics(out.motion, out.floor, out.contacts, out.com, mass, None, truth)
-    if args.output is not None and args.output.resolve() == args.file.resolve():
-        raise InputError("-o would overwrite the input; choose another path")
     print(format_table({name: figures}))
     if args.output is None:
         return 0

@@ -249,12 +249,12 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     conf[:, synthesized] = 0.0
     provenance["synthesized"] = [n for n, s in zip(CANONICAL_JOINTS, synthesized, strict=True) if s]
     pelvis = joints[:, CANONICAL_JOINTS.index("pelvis")]
-    names = raw.names if raw.names is not None else (
-        list(get_preset(skeleton_used).joint_names) if skeleton_used != "names" else None)
-    with np.errstate(invalid="ignore"):  # an infinite value (a gap) stays non-finite and rules its joint out
-        root = _fixed_root(scale * raw.joints @ R.T, pelvis, names)
     root_relative = bool(np.all(np.ptp(pelvis, axis=0) < FIXED_ROOT_M))
-    if root is not None and not root_relative:
+    root = None
+    if not root_relative:  # names: a nameless file's are its preset's
+        with np.errstate(invalid="ignore"):  # an infinite value (a gap) stays non-finite and rules its joint out
+            root = _fixed_root(scale * raw.joints @ R.T, pelvis, raw.names or get_preset(skeleton_used).joint_names)
+    if root is not None:
         log.info("input joint %r never moves: root-relative input; its pelvis is put at the origin", root)
         joints, root_relative = joints - pelvis[:, None], True
         provenance["root_joint"] = root
@@ -277,7 +277,7 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
     return motion
 
 
-def _fixed_root(raw_joints: np.ndarray, pelvis: np.ndarray, names: Sequence[str] | None) -> str | None:
+def _fixed_root(raw_joints: np.ndarray, pelvis: np.ndarray, names: Sequence[str]) -> str | None:
     """The input joint an estimator made the origin of a root-relative pose, or None.
 
     Root-relative estimates (VideoPose3D and MotionBERT's H3.6M 'hip', SMPL's own pelvis) hold one joint of
@@ -285,15 +285,10 @@ def _fixed_root(raw_joints: np.ndarray, pelvis: np.ndarray, names: Sequence[str]
     coordinate spans less than ``FIXED_ROOT_M`` while staying within ``FIXED_ROOT_NEAR_M`` of the pelvis (a
     joint a file fills with zeros where missing does not follow the body). Metres, +Z up.
     """
-    finite = np.isfinite(raw_joints).all(axis=2)
-    if pelvis.shape[0] < 2 or not np.isfinite(pelvis).all():
-        return None
-    for j in range(raw_joints.shape[1]):
-        if not finite[:, j].all():
-            continue
+    for j in np.flatnonzero(np.isfinite(raw_joints).all(axis=(0, 2))):
         x = raw_joints[:, j]
         if np.ptp(x, axis=0).max() < FIXED_ROOT_M and np.linalg.norm(x - pelvis, axis=1).max() < FIXED_ROOT_NEAR_M:
-            return str(names[j]) if names is not None and j < len(names) else f"joint {j}"
+            return str(names[j]) if j < len(names) else f"joint {j}"  # past a leading preset's names: unnamed
     return None
 
 
