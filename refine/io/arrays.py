@@ -104,7 +104,7 @@ def read_npy(path: Path) -> RawPose:
     if joints.ndim == 4 and joints.shape[0] == 1:  # a batch of one clip
         joints = joints[0]
     raw = raw_from_mapping({"joints": joints}, path, "npy")
-    raw.meta["time_column"] = "a bare .npy array holds no frame rate (nor joint names: give --skeleton too)"
+    raw.meta["fps_unknown"] = "a bare .npy array holds no frame rate (nor joint names: give --skeleton too)"
     return raw
 
 

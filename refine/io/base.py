@@ -44,13 +44,13 @@ def fps_from_time(time: np.ndarray, meta: dict[str, Any]) -> float | None:
     """Frame rate of a time column (s): frames over the whole span, (n - 1) / (t_last - t_first), which a
     column's rounding barely moves (60 fps written to 6 decimals reads 60.0000; 1 / its median step read 59.9988).
     None when it does not sample uniformly (every step within 0.1 % of the median, 1 us for rounding); then
-    ``meta["time_column"]`` says so, for the loader's error."""
+    ``meta["fps_unknown"]`` says so, for the loader's error."""
     t = np.asarray(time, dtype=np.float64).ravel()
     dt = np.diff(t)
     if len(dt) and np.all(dt > 0) and np.ptp(dt) < 1e-3 * np.median(dt) + 1e-6:
         return float(len(dt) / (t[-1] - t[0]))
     if len(dt):
-        meta["time_column"] = (f"its time column does not step uniformly (steps {1000 * np.nanmin(dt):.4g} to "
+        meta["fps_unknown"] = (f"its time column does not step uniformly (steps {1000 * np.nanmin(dt):.4g} to "
                                f"{1000 * np.nanmax(dt):.4g} ms)")
     return None
 

@@ -201,7 +201,7 @@ def motion_from_raw(raw: RawPose, path: Path | str = "<memory>", *, skeleton: st
         fps = raw.fps
         provenance["fps_from"] = "file"
     else:
-        said = raw.meta.get("time_column", "the file does not say its frame rate")
+        said = raw.meta.get("fps_unknown", "the file does not say its frame rate")
         raise InputError(f"{path}: {said}; pass --fps")
 
     raw = _collapsed_frames_missing(raw, path, provenance)
